@@ -1,0 +1,50 @@
+"""CPU threading control for XLA, which must be set before JAX creates its CPU backend.
+
+XLA's CPU runtime dispatches small operations to a thread pool; inside an integration loop of
+tiny operations that costs more than it gains (measured 2-4x slower on 2 cores). `pin(n)` limits
+this process to n cores; `host_devices(n)` asks XLA for n CPU devices (for sharding a batch).
+Call either at the top of a script, before the first JAX computation.
+"""
+
+from __future__ import annotations
+
+import os
+
+
+def backend_started():
+    """True once JAX has created a backend (after which these settings no longer apply)."""
+    try:
+        from jax._src import xla_bridge
+
+        return bool(xla_bridge._backends)
+    except Exception:  # pragma: no cover - private API moved
+        return False
+
+
+def pin(n_cores=1):
+    """Restrict this process to its first n_cores allowed cores; returns the cores kept."""
+    if backend_started():
+        raise RuntimeError("jaxsled.runtime.pin must be called before the first JAX computation")
+    allowed = sorted(os.sched_getaffinity(0))
+    keep = set(allowed[: max(1, int(n_cores))])
+    os.sched_setaffinity(0, keep)
+    return sorted(keep)
+
+
+def host_devices(n):
+    """Ask XLA for n host (CPU) devices; returns the XLA_FLAGS in force."""
+    if backend_started():
+        raise RuntimeError("jaxsled.runtime.host_devices must be called before the first JAX computation")
+    flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if "host_platform_device_count" not in f]
+    flags.append(f"--xla_force_host_platform_device_count={int(n)}")
+    os.environ["XLA_FLAGS"] = " ".join(flags)
+    return os.environ["XLA_FLAGS"]
+
+
+def describe():
+    """Threads and devices in force, for benchmark records."""
+    import jax
+
+    return dict(cores_allowed=sorted(os.sched_getaffinity(0)), os_cpu_count=os.cpu_count(),
+                xla_flags=os.environ.get("XLA_FLAGS", ""), devices=[str(d) for d in jax.devices()],
+                jax_version=jax.__version__)

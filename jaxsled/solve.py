@@ -1,0 +1,236 @@
+"""One simulation entry point, `simulate`, over diffrax; its behaviour is set by a `Scheme` and a `Save`.
+
+Schemes (solver + step control) offered:
+- `rk4(dt_s)`: classical RK4 at a fixed step, written as a diffrax explicit RK solver (`RK4`);
+- `symplectic_euler(dt_s)`: semi-implicit (symplectic) Euler on the flat state, a diffrax solver;
+- `adaptive(solver, rtol, atol, dtmax_s)`: any diffrax solver (Tsit5, Dopri5, ...) with a PID
+  controller and a step cap (uncapped controllers step over impacts);
+- `implicit(solver, ...)`: the Kvaerno implicit solvers with the same capped PID control.
+Failures (max_steps, a non-finite state, a solver error, leaving the track profile) raise
+`SimulationError`; nothing is returned quietly.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import dynamics
+from .dynamics import POSITION_SLOTS, STATE_SIZE, VELOCITY_SLOTS
+
+
+class SimulationError(RuntimeError):
+    """A simulation did not produce a valid result."""
+
+
+class RK4(diffrax.AbstractSolver):
+    """Classical 4th-order Runge-Kutta for fixed steps (four vector-field evaluations, no error estimate).
+
+    Written directly rather than through diffrax's general explicit-RK machinery, which costs
+    more per step than the four evaluations here.
+    """
+
+    term_structure: ClassVar = diffrax.AbstractTerm
+    interpolation_cls: ClassVar = diffrax.LocalLinearInterpolation
+
+    def order(self, terms):
+        return 4
+
+    def init(self, terms, t0, t1, y0, args):
+        return None
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        del solver_state, made_jump
+        h = t1 - t0
+        f = lambda t, y: terms.vf(t, y, args)
+        k1 = f(t0, y0)
+        k2 = f(t0 + 0.5 * h, y0 + 0.5 * h * k1)
+        k3 = f(t0 + 0.5 * h, y0 + 0.5 * h * k2)
+        k4 = f(t1, y0 + h * k3)
+        y1 = y0 + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        return y1, None, dict(y0=y0, y1=y1), None, diffrax.RESULTS.successful
+
+    def func(self, terms, t0, y0, args):
+        return terms.vf(t0, y0, args)
+
+
+class SymplecticEuler(diffrax.AbstractSolver):
+    """Semi-implicit Euler on a flat state: velocities first, then positions with the new velocities.
+
+    One vector-field evaluation per step; first order; symplectic for conservative forces.
+    Slots not listed as positions (velocities, accumulators) take an explicit Euler update.
+    """
+
+    term_structure: ClassVar = diffrax.AbstractTerm
+    interpolation_cls: ClassVar = diffrax.LocalLinearInterpolation
+    position_slots: tuple[int, ...] = eqx.field(static=True, default=POSITION_SLOTS)
+    velocity_slots: tuple[int, ...] = eqx.field(static=True, default=VELOCITY_SLOTS)
+
+    def order(self, terms):
+        return 1
+
+    def init(self, terms, t0, t1, y0, args):
+        return None
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        del solver_state, made_jump
+        dt = t1 - t0
+        f = terms.vf(t0, y0, args)
+        y1 = y0 + dt * f
+        pos, vel = jnp.array(self.position_slots), jnp.array(self.velocity_slots)
+        # q1 = q0 + dt v1 = q0 + dt (v0 + dt a0)
+        y1 = y1.at[pos].add(dt * dt * f[vel])
+        return y1, None, dict(y0=y0, y1=y1), None, diffrax.RESULTS.successful
+
+    def func(self, terms, t0, y0, args):
+        return terms.vf(t0, y0, args)
+
+
+class Scheme(eqx.Module):
+    """A solver, its step-size controller, the first step dt0_s [s] and a name for reports."""
+
+    solver: diffrax.AbstractSolver
+    controller: diffrax.AbstractStepSizeController
+    dt0_s: float
+    name: str = eqx.field(static=True)
+    fixed_dt_s: float | None = eqx.field(static=True, default=None)
+    dtmax_s: float | None = eqx.field(static=True, default=None)
+
+    def max_steps(self, duration_s):
+        """A max_steps bound for a span of duration_s [s]: exact for fixed steps, 4x the capped count otherwise."""
+        if self.fixed_dt_s is not None:
+            return int(math.ceil(duration_s / self.fixed_dt_s * (1 + 1e-9))) + 2
+        return int(math.ceil(4 * duration_s / self.dtmax_s)) + 1000
+
+
+def rk4(dt_s=1e-5):
+    """Fixed-step classical RK4 at dt_s [s]."""
+    return Scheme(RK4(), diffrax.ConstantStepSize(), dt_s, f"rk4(dt={dt_s:g})", fixed_dt_s=dt_s)
+
+
+def symplectic_euler(dt_s=5e-6):
+    """Fixed-step semi-implicit Euler at dt_s [s]."""
+    return Scheme(SymplecticEuler(), diffrax.ConstantStepSize(), dt_s, f"symplectic_euler(dt={dt_s:g})", fixed_dt_s=dt_s)
+
+
+def fixed(solver, dt_s):
+    """Any diffrax solver at a fixed step dt_s [s]."""
+    return Scheme(solver, diffrax.ConstantStepSize(), dt_s, f"{type(solver).__name__.lower()}(dt={dt_s:g})", fixed_dt_s=dt_s)
+
+
+def adaptive(solver=None, rtol=1e-6, atol=1e-9, dtmax_s=2e-5):
+    """An explicit diffrax solver (default Tsit5) with PID control capped at dtmax_s [s]."""
+    solver = diffrax.Tsit5() if solver is None else solver
+    ctrl = diffrax.PIDController(rtol=rtol, atol=atol, dtmax=dtmax_s)
+    return Scheme(solver, ctrl, dtmax_s / 4, f"{type(solver).__name__.lower()}(rtol={rtol:g},dtmax={dtmax_s:g})",
+                  dtmax_s=dtmax_s)
+
+
+def implicit(solver=None, rtol=1e-6, atol=1e-9, dtmax_s=2e-5):
+    """An implicit Kvaerno solver (default Kvaerno5) with PID control capped at dtmax_s [s]."""
+    solver = diffrax.Kvaerno5() if solver is None else solver
+    ctrl = diffrax.PIDController(rtol=rtol, atol=atol, dtmax=dtmax_s)
+    return Scheme(solver, ctrl, dtmax_s / 4, f"{type(solver).__name__.lower()}(rtol={rtol:g},dtmax={dtmax_s:g})",
+                  dtmax_s=dtmax_s)
+
+
+DEFAULT_SCHEME = rk4
+
+
+class Solution(eqx.Module):
+    """ts [s], states ys (n, 7), the number of accepted steps, and the scheme's name."""
+
+    ts: jax.Array
+    ys: jax.Array
+    num_steps: jax.Array
+    scheme: str = eqx.field(static=True)
+
+
+class SaveSteps(eqx.Module):
+    """Save the state at every accepted step (for whole-run analysis)."""
+
+    def saveat(self, t0, t1):
+        return diffrax.SaveAt(t0=True, steps=True)
+
+
+class SaveTimes(eqx.Module):
+    """Save the state at given times [s] (for windows: RMS from the integrated state)."""
+
+    ts: jax.Array
+
+    def saveat(self, t0, t1):
+        return diffrax.SaveAt(ts=self.ts)
+
+
+class SaveEnd(eqx.Module):
+    """Save only the final state."""
+
+    def saveat(self, t0, t1):
+        return diffrax.SaveAt(t1=True)
+
+
+def solve(case, y0, t0_s, t1_s, scheme, save, max_steps, adjoint=None):
+    """The pure, traceable solve: returns (ts, ys, result, num_steps). Vmappable over case and y0."""
+    term = diffrax.ODETerm(dynamics.vector_field)
+    sol = diffrax.diffeqsolve(
+        term, scheme.solver, t0_s, t1_s, scheme.dt0_s, y0, args=case, saveat=save.saveat(t0_s, t1_s),
+        stepsize_controller=scheme.controller, max_steps=max_steps, throw=False,
+        adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
+    )
+    return sol.ts, sol.ys, sol.result, sol.stats["num_accepted_steps"]
+
+
+_solve_jit = eqx.filter_jit(solve)
+
+
+def check(ts, ys, result, case, t1_s, what="simulation"):
+    """Raise SimulationError for a failed solver result, a non-finite state or leaving the track profile."""
+    res = np.asarray(result._value if hasattr(result, "_value") else result)
+    if np.any(res != 0):
+        msg = diffrax.RESULTS[int(np.ravel(res)[np.flatnonzero(np.ravel(res))[0]])] if hasattr(diffrax.RESULTS, "__getitem__") else res
+        raise SimulationError(f"{what}: the solver failed before t = {t1_s} s ({msg}); "
+                              "raise max_steps or change the scheme")
+    y = np.asarray(ys)
+    finite_rows = np.isfinite(np.asarray(ts))
+    yv = y[finite_rows] if y.ndim == 2 else y
+    if not np.all(np.isfinite(yv)):
+        bad = np.argwhere(~np.isfinite(yv))[0]
+        raise SimulationError(f"{what}: non-finite state at save index {tuple(bad)} (state slot {bad[-1]}); "
+                              "the integration diverged: reduce the step or check the contact parameters")
+    x_end = np.asarray(case.track.x0_m + case.track.length_m)
+    front = float(np.max(np.asarray(case.slippers.xi_m)))
+    x_reached = np.max(yv[..., dynamics.X]) + front
+    if np.any(x_reached > x_end):
+        raise SimulationError(f"{what}: the sled reached x = {np.max(x_reached):.1f} m, beyond the track profile "
+                              f"(ends at {np.max(x_end):.1f} m); supply a longer profile")
+    sag = np.abs(yv[..., dynamics.Y]).max()
+    if sag > 0.5:
+        raise SimulationError(f"{what}: the sled left the rail (|y| = {sag:.3f} m > 0.5 m)")
+
+
+def simulate(case, t0_s=0.0, t1_s=None, y0=None, scheme=None, save=None, adjoint=None):
+    """Integrate `case` from t0_s to t1_s [s] (default: t_end_s) and return a checked Solution.
+
+    y0 defaults to rest at x = 0 on the rail; scheme defaults to `rk4()`; save to `SaveSteps()`.
+    """
+    scheme = DEFAULT_SCHEME() if scheme is None else scheme
+    save = SaveSteps() if save is None else save
+    t1_s = case.t_end_s if t1_s is None else t1_s
+    if not (math.isfinite(t0_s) and math.isfinite(t1_s) and t1_s > t0_s):
+        raise ValueError(f"simulate: t0_s = {t0_s}, t1_s = {t1_s}; expected finite times with t1_s > t0_s")
+    y0 = dynamics.rest_state(case) if y0 is None else jnp.asarray(y0, dtype=jnp.float64)
+    if y0.shape != (STATE_SIZE,):
+        raise ValueError(f"simulate: y0 has shape {y0.shape}; expected ({STATE_SIZE},)")
+    n = scheme.max_steps(t1_s - t0_s)
+    ts, ys, result, nsteps = _solve_jit(case, y0, t0_s, t1_s, scheme, save, n, adjoint)
+    check(ts, ys, result, case, t1_s)
+    if isinstance(save, SaveSteps):
+        k = int(nsteps) + 1
+        ts, ys = ts[:k], ys[:k]
+    return Solution(ts, ys, nsteps, scheme.name)

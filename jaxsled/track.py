@@ -1,0 +1,230 @@
+"""Rail vertical irregularity: standard PSDs, synthesis by seed, measured profiles, C1 interpolation.
+
+PSD convention used throughout: one-sided, per rad/m, S(Omega) in m^2/(rad/m), so that the
+profile variance is the integral of S over Omega from 0 to infinity (over the synthesis band).
+A spectrum quoted per cycle/m, S_f(f), converts as S(Omega) = S_f(Omega / 2 pi) / (2 pi).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+# US FRA track classes 1-6, vertical profile (A_v in cm^2 rad/m, Omega_c in rad/m, k = 0.25).
+FRA_AV_CM2 = {1: 1.2107, 2: 1.0181, 3: 0.6816, 4: 0.5376, 5: 0.2095, 6: 0.0339}
+FRA_OMEGA_C = 0.8245
+FRA_K = 0.25
+# German high-speed spectra, vertical (A_v in m^2 rad/m, Omega in rad/m).
+GERMAN_AV = {"german_low": 4.032e-7, "german_high": 1.080e-6}
+GERMAN_OMEGA_C = 0.8246
+GERMAN_OMEGA_R = 0.0206
+FAMILIES = tuple(f"fra{k}" for k in FRA_AV_CM2) + tuple(GERMAN_AV)
+
+
+def fra_psd(omega, track_class):
+    """FRA vertical PSD [m^2/(rad/m)]: k A_v Omega_c^2 / (Omega^2 (Omega^2 + Omega_c^2)), A_v from cm^2 to m^2."""
+    av_m2 = FRA_AV_CM2[track_class] * 1e-4
+    return FRA_K * av_m2 * FRA_OMEGA_C**2 / (omega**2 * (omega**2 + FRA_OMEGA_C**2))
+
+
+def german_psd(omega, family):
+    """German high-speed vertical PSD [m^2/(rad/m)]: A_v Omega_c^2 / ((Omega^2 + Omega_r^2)(Omega^2 + Omega_c^2))."""
+    av = GERMAN_AV[family]
+    return av * GERMAN_OMEGA_C**2 / ((omega**2 + GERMAN_OMEGA_R**2) * (omega**2 + GERMAN_OMEGA_C**2))
+
+
+class TrackSpectrum(eqx.Module):
+    """A rail spectrum: a standard family scaled by `scale`, over a wavelength band, plus a flat short-wave band.
+
+    psd(Omega) = scale * S_family(Omega) on 2 pi / wavelength_max_m <= Omega <= 2 pi / wavelength_min_m,
+    plus short_band_psd_m2_per_rad_m on 2 pi / short_band_max_m <= Omega <= 2 pi / short_band_min_m.
+    """
+
+    family: str = eqx.field(static=True, default="german_low")
+    scale: float = 1.0
+    wavelength_min_m: float = 0.4
+    wavelength_max_m: float = 300.0
+    short_band_psd_m2_per_rad_m: float = 0.0
+    short_band_min_m: float = 0.4
+    short_band_max_m: float = 2.0
+
+    def __check_init__(self):
+        if self.family not in FAMILIES:
+            raise ValueError(f"TrackSpectrum.family = {self.family!r}; expected one of {FAMILIES}")
+        for name in ("scale", "short_band_psd_m2_per_rad_m"):
+            v = getattr(self, name)
+            if isinstance(v, (int, float)) and not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"TrackSpectrum.{name} = {v}; expected a finite value >= 0")
+        for lo, hi in (("wavelength_min_m", "wavelength_max_m"), ("short_band_min_m", "short_band_max_m")):
+            a, b = getattr(self, lo), getattr(self, hi)
+            if isinstance(a, (int, float)) and not (0 < a < b):
+                raise ValueError(f"TrackSpectrum.{lo} = {a}, {hi} = {b}; expected 0 < {lo} < {hi}")
+
+    def psd(self, omega):
+        """One-sided PSD [m^2/(rad/m)] at angular wavenumber omega [rad/m]."""
+        omega = jnp.asarray(omega)
+        safe = jnp.where(omega > 0, omega, 1.0)
+        if self.family.startswith("fra"):
+            base = fra_psd(safe, int(self.family[3:]))
+        else:
+            base = german_psd(safe, self.family)
+        in_band = (omega >= 2 * jnp.pi / self.wavelength_max_m) & (omega <= 2 * jnp.pi / self.wavelength_min_m)
+        in_short = (omega >= 2 * jnp.pi / self.short_band_max_m) & (omega <= 2 * jnp.pi / self.short_band_min_m)
+        return self.scale * jnp.where(in_band, base, 0.0) + jnp.where(in_short, self.short_band_psd_m2_per_rad_m, 0.0)
+
+    def variance_m2(self, n=200_001):
+        """Profile variance [m^2]: the integral of psd over its bands (trapezoid on a log grid)."""
+        lo = 2 * np.pi / max(self.wavelength_max_m, self.short_band_max_m)
+        hi = 2 * np.pi / min(self.wavelength_min_m, self.short_band_min_m)
+        om = np.geomspace(lo, hi, n)
+        return float(np.trapezoid(np.asarray(self.psd(om)), om))
+
+
+class TrackProfile(eqx.Module):
+    """Rail-top height on a uniform grid, x_m = x0_m + k ds_m, with C1 cubic Hermite interpolation.
+
+    The nodal slopes are central differences, so height and slope are continuous; each cell
+    stores its cubic's coefficients (one gather per evaluation). Evaluation outside the grid
+    extrapolates the end cells' cubics; `solve.simulate` checks that a run stayed on the profile
+    and raises otherwise.
+    """
+
+    x0_m: jax.Array
+    ds_m: jax.Array
+    heights_m: jax.Array
+    coeffs: jax.Array  # (..., n - 1, 4): h = c0 + c1 t + c2 t^2 + c3 t^3, t in [0, 1] across a cell
+
+    @property
+    def length_m(self):
+        return self.ds_m * (self.heights_m.shape[-1] - 1)
+
+    def height_and_slope(self, x_m):
+        """Rail-top height [m] and slope dh/dx [m/m] at track position x_m [m]."""
+        u = (x_m - self.x0_m) / self.ds_m
+        i = jnp.clip(jnp.floor(u), 0, self.coeffs.shape[-2] - 1)
+        t = u - i
+        c = self.coeffs[i.astype(jnp.int32)]
+        c0, c1, c2, c3 = c[..., 0], c[..., 1], c[..., 2], c[..., 3]
+        h = c0 + t * (c1 + t * (c2 + t * c3))
+        dh = (c1 + t * (2.0 * c2 + 3.0 * t * c3)) / self.ds_m
+        return h, dh
+
+    def height(self, x_m):
+        """Rail-top height [m] at x_m [m]."""
+        return self.height_and_slope(x_m)[0]
+
+    def slope(self, x_m):
+        """Rail-top slope [m/m] at x_m [m], continuous across nodes."""
+        return self.height_and_slope(x_m)[1]
+
+
+def hermite_coefficients(heights_m, ds_m):
+    """Per-cell cubic coefficients (..., n-1, 4) of the C1 Hermite interpolant with central-difference slopes."""
+    m = jnp.gradient(heights_m, axis=-1)  # slope per grid step
+    p0, p1 = heights_m[..., :-1], heights_m[..., 1:]
+    m0, m1 = m[..., :-1], m[..., 1:]
+    return jnp.stack([p0, m0, 3 * (p1 - p0) - 2 * m0 - m1, 2 * (p0 - p1) + m0 + m1], axis=-1)
+
+
+def profile_from_heights(heights_m, ds_m, x0_m=0.0):
+    """TrackProfile from uniformly spaced heights [m] (last axis) with spacing ds_m [m] from x0_m [m]."""
+    heights_m = jnp.asarray(heights_m, dtype=jnp.float64)
+    batch = heights_m.shape[:-1]
+    ds = jnp.broadcast_to(jnp.asarray(ds_m, dtype=jnp.float64), batch)
+    x0 = jnp.broadcast_to(jnp.asarray(x0_m, dtype=jnp.float64), batch)
+    return TrackProfile(x0, ds, heights_m, hermite_coefficients(heights_m, ds_m))
+
+
+def flat_profile(length_m, ds_m=0.05, x0_m=0.0):
+    """A perfectly smooth rail (zero heights) of length_m [m]."""
+    n = int(math.ceil(length_m / ds_m)) + 1
+    return profile_from_heights(np.zeros(n), ds_m, x0_m)
+
+
+def _synthesize_one(key, psd_vals, domega, n):
+    """Random-phase spectral synthesis (Shinozuka): sum_k sqrt(2 S_k dOmega) cos(Omega_k x + phi_k), via irfft."""
+    phases = jax.random.uniform(key, psd_vals.shape, minval=0.0, maxval=2 * jnp.pi)
+    amp = jnp.sqrt(2.0 * psd_vals * domega)
+    coeffs = 0.5 * n * amp * jnp.exp(1j * phases)
+    return jnp.fft.irfft(coeffs, n=n)
+
+
+def synthesize(spectrum: TrackSpectrum, length_m, ds_m, seeds, x0_m=0.0):
+    """Profiles [m] for each integer seed, batched: heights of shape (len(seeds), n) as one TrackProfile.
+
+    The synthesis grid is periodic with period n ds_m; its variance equals the discretised PSD
+    integral exactly (random phases, deterministic amplitudes).
+    """
+    if not (length_m > 0 and ds_m > 0):
+        raise ValueError(f"synthesize: length_m = {length_m}, ds_m = {ds_m}; expected both > 0")
+    if ds_m > spectrum.wavelength_min_m / 4 or ds_m > spectrum.short_band_min_m / 4:
+        raise ValueError(
+            f"synthesize: ds_m = {ds_m} m does not resolve the shortest wavelength "
+            f"({min(spectrum.wavelength_min_m, spectrum.short_band_min_m)} m); expected ds_m <= wavelength / 4"
+        )
+    n = int(math.ceil(length_m / ds_m)) + 1
+    n += n % 2
+    seeds = np.atleast_1d(np.asarray(seeds))
+    omega = 2 * np.pi * np.fft.rfftfreq(n, d=ds_m)
+    domega = 2 * np.pi / (n * ds_m)
+    psd_vals = spectrum.psd(jnp.asarray(omega))
+    keys = jax.vmap(jax.random.key)(jnp.asarray(seeds, dtype=jnp.uint32))
+    heights = jax.vmap(_synthesize_one, in_axes=(0, None, None, None))(keys, psd_vals, domega, n)
+    return profile_from_heights(heights, ds_m, x0_m)
+
+
+def detrend(x_m, h_m):
+    """Remove the least-squares straight line from a measured profile (the paper's detrending)."""
+    x = np.asarray(x_m, dtype=float)
+    h = np.asarray(h_m, dtype=float)
+    a = np.vstack([x, np.ones_like(x)]).T
+    coef, *_ = np.linalg.lstsq(a, h, rcond=None)
+    return h - a @ coef
+
+
+def load_profile_csv(path, ds_m=None, detrend_profile=True):
+    """Load a measured rail profile from CSV with columns position_m, height_m; detrend; resample to a uniform grid.
+
+    Positions must be finite and strictly increasing, heights finite. The grid spacing defaults to
+    the median spacing of the file; resampling is linear, then interpolation is C1 Hermite.
+    """
+    path = Path(path)
+    with path.open() as f:
+        header = [c.strip() for c in f.readline().strip().split(",")]
+    for col in ("position_m", "height_m"):
+        if col not in header:
+            raise ValueError(f"{path}: missing column {col!r}; found columns {header}, expected position_m, height_m")
+    data = np.genfromtxt(path, delimiter=",", names=True)
+    x, h = np.atleast_1d(data["position_m"]), np.atleast_1d(data["height_m"])
+    return profile_from_samples(x, h, ds_m=ds_m, detrend_profile=detrend_profile, source=str(path))
+
+
+def profile_from_samples(x_m, h_m, ds_m=None, detrend_profile=True, source="profile"):
+    """TrackProfile from measured samples (positions x_m [m], heights h_m [m]); see `load_profile_csv`."""
+    x = np.asarray(x_m, dtype=float)
+    h = np.asarray(h_m, dtype=float)
+    if x.shape != h.shape or x.ndim != 1 or x.size < 4:
+        raise ValueError(f"{source}: expected at least 4 (position_m, height_m) pairs; got shapes {x.shape}, {h.shape}")
+    for name, arr in (("position_m", x), ("height_m", h)):
+        bad = np.flatnonzero(~np.isfinite(arr))
+        if bad.size:
+            raise ValueError(f"{source}: {name} is not finite at row {bad[0]} (value {arr[bad[0]]}); expected finite numbers")
+    steps = np.diff(x)
+    if np.any(steps <= 0):
+        i = int(np.flatnonzero(steps <= 0)[0])
+        raise ValueError(
+            f"{source}: position_m must be strictly increasing; row {i + 1} has {x[i + 1]} after {x[i]}"
+        )
+    if detrend_profile:
+        h = detrend(x, h)
+    ds = float(np.median(steps)) if ds_m is None else float(ds_m)
+    if not ds > 0:
+        raise ValueError(f"{source}: ds_m = {ds}; expected > 0")
+    n = int(np.floor((x[-1] - x[0]) / ds)) + 1
+    grid = x[0] + ds * np.arange(n)
+    return profile_from_heights(np.interp(grid, x, h), ds, x[0])

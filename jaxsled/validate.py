@@ -1,0 +1,45 @@
+"""Input checks that run in NumPy before anything is traced or compiled.
+
+Each raises ValueError naming the field, the offending value and what was expected.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def finite_array(name, values, ndim=1, min_size=1):
+    """Float64 NumPy copy of `values`, checked finite, of rank ndim and at least min_size entries."""
+    arr = np.asarray(values, dtype=np.float64)
+    if arr.ndim != ndim:
+        raise ValueError(f"{name}: expected a {ndim}-D array; got shape {arr.shape}")
+    if arr.size < min_size:
+        raise ValueError(f"{name}: expected at least {min_size} values; got {arr.size}")
+    bad = np.flatnonzero(~np.isfinite(arr.ravel()))
+    if bad.size:
+        raise ValueError(f"{name}: value {arr.ravel()[bad[0]]} at index {bad[0]} is not finite; expected finite numbers")
+    return arr
+
+
+def increasing(name, values):
+    """Finite, strictly increasing 1-D float64 array (a table's abscissa)."""
+    arr = finite_array(name, values, min_size=2)
+    steps = np.diff(arr)
+    if np.any(steps <= 0):
+        i = int(np.flatnonzero(steps <= 0)[0])
+        raise ValueError(f"{name}: expected strictly increasing values; got {arr[i + 1]} after {arr[i]} (index {i + 1})")
+    return arr
+
+
+def positive(name, values, allow_zero=False):
+    """Finite array whose entries are > 0 (or >= 0 with allow_zero)."""
+    arr = np.asarray(values, dtype=np.float64)
+    flat = arr.ravel()
+    bad_finite = np.flatnonzero(~np.isfinite(flat))
+    if bad_finite.size:
+        raise ValueError(f"{name}: value {flat[bad_finite[0]]} is not finite; expected a finite number")
+    bad = np.flatnonzero(flat < 0) if allow_zero else np.flatnonzero(flat <= 0)
+    if bad.size:
+        rel = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"{name}: value {flat[bad[0]]} at index {bad[0]}; expected {rel}")
+    return arr

@@ -77,15 +77,17 @@ def outputs(t, state, case):
 
 
 def rest_state(case, x_m=0.0, vx_m_s=0.0, t_s=0.0):
-    """State at track position x_m with speed vx_m_s, resting on the rail top with the static sag."""
+    """State at track position x_m [m] with speed vx_m_s [m/s], resting on the rail top.
+
+    Pitch follows the least-squares line through the rail heights under the slippers; the body
+    is then raised until no slipper penetrates, less the static sag of an even share of the load.
+    """
     sl = case.slippers
-    xj = x_m + sl.xi_m
-    r = case.track.height(xj)
-    # least-squares plane through the rail heights under the slippers, less the static sag
+    r = case.track.height(x_m + sl.xi_m)
     a = jnp.stack([jnp.ones_like(sl.xi_m), sl.xi_m], axis=1)
-    coef = jnp.linalg.lstsq(a, r)[0]
+    theta = jnp.linalg.lstsq(a, r)[0][1]
     lift = case.loads.aero(vx_m_s)[0]
     load = jnp.maximum(case.loads.mass(t_s) * case.gravity_m_s2 - lift, 0.0) / sl.count
-    sag = (load / sl.stiffness) ** (1.0 / sl.exponent)
-    return jnp.array([x_m, vx_m_s, coef[0] - jnp.mean(sag), 0.0, coef[1], 0.0, 0.0])
-
+    sag = jnp.min((load / sl.stiffness) ** (1.0 / sl.exponent))
+    y = jnp.max(r - sl.xi_m * theta) - sag
+    return jnp.array([x_m, vx_m_s, y, 0.0, theta, 0.0, 0.0])

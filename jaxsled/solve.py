@@ -175,13 +175,14 @@ class SaveEnd(eqx.Module):
         return diffrax.SaveAt(t1=True)
 
 
-def solve(case, y0, t0_s, t1_s, scheme, save, max_steps, adjoint=None):
+def solve(case, y0, t0_s, t1_s, scheme, save, max_steps, adjoint=None, progress=False):
     """The pure, traceable solve: returns (ts, ys, result, num_steps). Vmappable over case and y0."""
     term = diffrax.ODETerm(dynamics.vector_field)
     sol = diffrax.diffeqsolve(
         term, scheme.solver, t0_s, t1_s, scheme.dt0_s, y0, args=case, saveat=save.saveat(t0_s, t1_s),
         stepsize_controller=scheme.controller, max_steps=max_steps, throw=False,
         adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
+        progress_meter=diffrax.TextProgressMeter(minimum_increase=0.1) if progress else diffrax.NoProgressMeter(),
     )
     return sol.ts, sol.ys, sol.result, sol.stats["num_accepted_steps"]
 
@@ -214,10 +215,11 @@ def check(ts, ys, result, case, t1_s, what="simulation"):
         raise SimulationError(f"{what}: the sled left the rail (|y| = {sag:.3f} m > 0.5 m)")
 
 
-def simulate(case, t0_s=0.0, t1_s=None, y0=None, scheme=None, save=None, adjoint=None):
+def simulate(case, t0_s=0.0, t1_s=None, y0=None, scheme=None, save=None, adjoint=None, progress=False):
     """Integrate `case` from t0_s to t1_s [s] (default: t_end_s) and return a checked Solution.
 
-    y0 defaults to rest at x = 0 on the rail; scheme defaults to `rk4()`; save to `SaveSteps()`.
+    y0 defaults to rest at x = 0 on the rail; scheme defaults to `rk4()`; save to `SaveSteps()`;
+    progress=True prints the fraction of the time span done (every 10 %).
     """
     scheme = DEFAULT_SCHEME() if scheme is None else scheme
     save = SaveSteps() if save is None else save
@@ -228,7 +230,7 @@ def simulate(case, t0_s=0.0, t1_s=None, y0=None, scheme=None, save=None, adjoint
     if y0.shape != (STATE_SIZE,):
         raise ValueError(f"simulate: y0 has shape {y0.shape}; expected ({STATE_SIZE},)")
     n = scheme.max_steps(t1_s - t0_s)
-    ts, ys, result, nsteps = _solve_jit(case, y0, t0_s, t1_s, scheme, save, n, adjoint)
+    ts, ys, result, nsteps = _solve_jit(case, y0, t0_s, t1_s, scheme, save, n, adjoint, progress)
     check(ts, ys, result, case, t1_s)
     if isinstance(save, SaveSteps):
         k = int(nsteps) + 1

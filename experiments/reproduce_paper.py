@@ -1,0 +1,86 @@
+"""Reproduce the computation without friction and wear of Dang et al. (2022) on the built-in case.
+
+Runs the whole powered phase (0 to 9.475 s, mu = 0.2, no wear) and writes to --out:
+figures in the manner of Figs. 14, 21, 22, 23, 24 and 26, summary.json and comparison.md
+(every target against the paper's value). --quick runs the first 1.2 s only (a smoke test:
+targets past that time are reported as not reached).
+
+    python -m experiments.reproduce_paper [--out DIR] [--seed N] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+from jaxsled import runtime
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", type=Path, default=Path("out/reproduce_paper"), help="output folder (default %(default)s)")
+    p.add_argument("--seed", type=int, default=None, help="track seed (default: the case file's)")
+    p.add_argument("--quick", action="store_true", help="first 1.2 s only: a smoke test in well under a minute")
+    p.add_argument("--scheme", default=None, help="solver scheme name: rk4, symplectic_euler (default: the package default)")
+    a = p.parse_args(argv)
+    runtime.pin(1)  # a single integration stream runs fastest on one core (see jaxsled.runtime)
+
+    import numpy as np
+
+    import jaxsled
+    from jaxsled import analysis, plots, solve
+    from jaxsled.loads import G_M_S2
+
+    a.out.mkdir(parents=True, exist_ok=True)
+    wall0 = time.perf_counter()
+    print(f"[reproduce_paper] loading the built-in case 'dang2022' (seed {a.seed})", flush=True)
+    case = jaxsled.load_case("dang2022", seed=a.seed)
+    t1 = 1.2 if a.quick else case.t_end_s
+    scheme = {None: None, "rk4": solve.rk4(), "symplectic_euler": solve.symplectic_euler()}[a.scheme]
+    print(f"[reproduce_paper] integrating 0 -> {t1} s (compiles first)", flush=True)
+    t_sim = time.perf_counter()
+    sol = jaxsled.simulate(case, 0.0, t1, scheme=scheme, progress=True)
+    sim_s = time.perf_counter() - t_sim
+    print(f"[reproduce_paper] {int(sol.num_steps)} steps of {sol.scheme} in {sim_s:.1f} s (with compile)", flush=True)
+    summary, out = analysis.summarise(sol, case)
+    ts, ys = np.asarray(sol.ts), np.asarray(sol.ys)
+    v_centres = np.arange(100.0, 1800.0, 100.0)
+    rms_g = analysis.rms_by_speed(ts, ys, v_centres, 25.0)
+    w = analysis.step_weights(ts)
+    contact = np.abs(out["normal_front_N"]) > analysis.CONTACT_THRESHOLD_N
+    rms_p = np.array([analysis.rms_nonzero(out["pressure_front_MPa"], w, contact & (np.abs(ys[:, 1] - vc) <= 25.0))
+                      for vc in v_centres])
+    summary.update(wall_s=time.perf_counter() - wall0, simulate_wall_s=sim_s, t_end_s=t1, quick=a.quick,
+                   seed=a.seed, scheme=sol.scheme,
+                   rms_ay_front_g_by_speed={f"{v:.0f}": (None if math.isnan(r) else r) for v, r in zip(v_centres, rms_g)})
+    summary = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in summary.items()}
+
+    print("[reproduce_paper] writing figures", flush=True)
+    paper = {k: v[0] for k, v in analysis.PAPER_TARGETS.items()}
+    figs = {
+        "fig14_inputs.png": plots.fig14(ts, ys, out["normal_front_N"], v_centres, rms_p),
+        "fig21_displacement_velocity.png": plots.fig21(ts, ys, paper),
+        "fig22_pitch.png": plots.fig22(ts, ys[:, 4]),
+        "fig23_ay_front.png": plots.fig23(ts, out["ay_front_m_s2"]),
+        "fig24_rms_vs_velocity.png": plots.fig24(v_centres, rms_g),
+        "fig26_spectrogram.png": plots.fig26(ts, out["ay_front_m_s2"]),
+    }
+    for name, fig in figs.items():
+        fig.savefig(a.out / name, dpi=110)
+    summary["wall_s"] = time.perf_counter() - wall0
+    (a.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    md = analysis.comparison_markdown({k: (float("nan") if v is None else v) for k, v in summary.items()})
+    note = ("\n_Quick run (first 1.2 s only): the targets are defined on the whole 9.475 s run._\n" if a.quick else "")
+    (a.out / "comparison.md").write_text(f"# jaxsled vs Dang et al. (2022)\n\n{md}{note}\n"
+                                         f"Scheme: {sol.scheme}; track seed: {a.seed}; wall time {summary['wall_s']:.1f} s.\n")
+    print(md)
+    print(f"[reproduce_paper] max a_y front {summary['max_abs_ay_front_g']:.1f} g; wrote {a.out}/ in "
+          f"{summary['wall_s']:.1f} s", flush=True)
+    return summary
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,147 @@
+"""Statistics of a run: RMS by velocity window, contact statistics, spectrogram input, paper comparison.
+
+Every statistic uses every integration step (time-weighted by the step length), or the
+integrated state I_ay2, never a coarse output grid, so nothing aliases.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import dynamics
+from .dynamics import AY2, TH, VX, X
+from .loads import G_M_S2
+
+CONTACT_THRESHOLD_N = 1.0  # |F_n| above this counts as contact ("non-zero" in the paper's statistics)
+
+
+@eqx.filter_jit
+def _outputs_batch(ts, ys, case):
+    out = jax.vmap(dynamics.outputs, in_axes=(0, 0, None))(ts, ys, case)
+    return dict(ay_front_m_s2=out["ay_front_m_s2"], normal_front_N=out["normal_N"][:, 0],
+                normal_N=out["normal_N"], mu_front=out["mu"][:, 0], pressure_front_MPa=out["pressure_MPa"][:, 0])
+
+
+def step_outputs(solution, case, chunk=200_000):
+    """Outputs at every saved step as NumPy arrays: a_y front [m/s^2], normal forces [N], mu, pressure [MPa]."""
+    ts, ys = solution.ts, solution.ys
+    n = ts.shape[0]
+    parts = []
+    for a in range(0, n, chunk):  # fixed-size chunks: one compile, bounded memory
+        b = min(a + chunk, n)
+        tpad = jnp.pad(ts[a:b], (0, chunk - (b - a)), mode="edge")
+        ypad = jnp.pad(ys[a:b], ((0, chunk - (b - a)), (0, 0)), mode="edge")
+        parts.append({k: np.asarray(v)[: b - a] for k, v in _outputs_batch(tpad, ypad, case).items()})
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def step_weights(ts):
+    """Time weight [s] of each saved step: half the neighbouring intervals (trapezoid)."""
+    ts = np.asarray(ts)
+    dt = np.diff(ts)
+    w = np.zeros_like(ts)
+    w[:-1] += dt / 2
+    w[1:] += dt / 2
+    return w
+
+
+def window_rms_from_integral(ts, ys, t_a, t_b):
+    """RMS front-slipper a_y [m/s^2] over [t_a, t_b] from the integrated state I_ay2 (exact for the solver)."""
+    ts, i2 = np.asarray(ts), np.asarray(ys)[:, AY2]
+    ia, ib = np.interp([t_a, t_b], ts, i2)
+    return float(np.sqrt(max(ib - ia, 0.0) / (t_b - t_a)))
+
+
+def speed_window_times(ts, vx, v_lo, v_hi):
+    """First and last time [s] at which the speed is within [v_lo, v_hi] m/s (None if never)."""
+    idx = np.flatnonzero((vx >= v_lo) & (vx <= v_hi))
+    if idx.size == 0:
+        return None
+    return float(ts[idx[0]]), float(ts[idx[-1]])
+
+
+def rms_by_speed(ts, ys, v_centres, half_width_m_s):
+    """RMS front-slipper a_y [g] in windows v_c +- half_width [m/s] (Fig. 24); NaN where never reached."""
+    ts, ys = np.asarray(ts), np.asarray(ys)
+    out = []
+    for vc in np.atleast_1d(v_centres):
+        w = speed_window_times(ts, ys[:, VX], vc - half_width_m_s, vc + half_width_m_s)
+        out.append(np.nan if w is None or w[1] <= w[0] else window_rms_from_integral(ts, ys, *w) / G_M_S2)
+    return np.array(out)
+
+
+def contact_onsets(force_N, threshold_N=CONTACT_THRESHOLD_N):
+    """Numbers of contact onsets on the rail top (positive F_n) and on the rail-head underside (negative)."""
+    state = np.sign(force_N) * (np.abs(force_N) > threshold_N)
+    prev = np.concatenate([[0], state[:-1]])
+    onsets = (state != 0) & (state != prev)
+    return int(np.sum(onsets & (state > 0))), int(np.sum(onsets & (state < 0)))
+
+
+def rms_nonzero(values, weights, mask):
+    """Time-weighted RMS of values where mask holds (NaN if it never does)."""
+    w = weights * mask
+    return float(np.sqrt(np.sum(w * values**2) / np.sum(w))) if np.sum(w) > 0 else float("nan")
+
+
+def summarise(solution, case, speed_half_width_m_s=25.0):
+    """The paper's Table-2 and Section V quantities for a whole-run Solution, SI and named units."""
+    ts, ys = np.asarray(solution.ts), np.asarray(solution.ys)
+    out = step_outputs(solution, case)
+    w = step_weights(ts)
+    vx = ys[:, VX]
+    i_vmax = int(np.argmax(vx))
+    fn = out["normal_front_N"]
+    a = case.loads.sound_speed_m_s
+    mach5 = (np.abs(vx - 5 * a) <= speed_half_width_m_s)
+    contact = np.abs(fn) > CONTACT_THRESHOLD_N
+    pos, neg = contact_onsets(fn)
+    rms1700 = rms_by_speed(ts, ys, [1700.0], speed_half_width_m_s)[0]
+    return dict(
+        total_time_s=float(ts[i_vmax]),
+        max_displacement_m=float(np.max(ys[:, X])),
+        max_velocity_m_s=float(vx[i_vmax]),
+        max_abs_normal_force_front_N=float(np.max(np.abs(fn))),
+        rms_nonzero_pressure_mach5_MPa=rms_nonzero(out["pressure_front_MPa"], w, mach5 & contact),
+        contact_sign_ratio=float(pos / neg) if neg else float("inf"),
+        contact_onsets_positive=pos,
+        contact_onsets_negative=neg,
+        rms_ay_front_g_at_1700=float(rms1700),
+        max_abs_ay_front_g=float(np.max(np.abs(out["ay_front_m_s2"])) / G_M_S2),
+        max_abs_pitch_deg=float(np.degrees(np.max(np.abs(ys[:, TH])))),
+        steps=int(ts.size - 1),
+    ), out
+
+
+PAPER_TARGETS = {
+    # key: (paper value, how it is compared, tolerance note)
+    "total_time_s": (9.475, "relative", "time of max velocity"),
+    "max_displacement_m": (6916.0, "relative", "within 2 %"),
+    "max_velocity_m_s": (1760.0, "relative", "within 2 %"),
+    "max_abs_normal_force_front_N": (2.4e5, "order", "of order 2.4e5 N"),
+    "rms_nonzero_pressure_mach5_MPa": (11.954, "order", "of order 12 MPa"),
+    "contact_sign_ratio": (1.036, "order", "near 1"),
+    "rms_ay_front_g_at_1700": (65.3, "relative", "within 15 %"),
+    "max_abs_pitch_deg": (0.04, "bound", "below 0.04 deg"),
+}
+
+
+def comparison_rows(summary, targets=PAPER_TARGETS):
+    """Rows (key, ours, paper, relative difference, criterion) for a comparison table."""
+    rows = []
+    for k, (paper, _, crit) in targets.items():
+        ours = summary[k]
+        rows.append((k, ours, paper, (ours - paper) / paper, crit))
+    return rows
+
+
+def comparison_markdown(summary, targets=PAPER_TARGETS, title="Computation without friction and wear"):
+    """A Markdown table of every target against the paper's value with the relative difference."""
+    lines = [f"## {title}", "", "| quantity | jaxsled | paper | relative difference | criterion |",
+             "|---|---|---|---|---|"]
+    for k, ours, paper, rel, crit in comparison_rows(summary, targets):
+        lines.append(f"| `{k}` | {ours:.5g} | {paper:.5g} | {rel:+.1%} | {crit} |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,109 @@
+"""Matplotlib figures in the manner of the paper's (Figs. 14, 21-24, 26). Each returns a Figure."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .loads import G_M_S2  # noqa: E402
+
+
+def envelope(t, y, n_bins=4000):
+    """Min and max of y in n_bins equal time bins (for plotting a long signal without aliasing its peaks)."""
+    t, y = np.asarray(t), np.asarray(y)
+    edges = np.linspace(t[0], t[-1], n_bins + 1)
+    idx = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, n_bins - 1)
+    lo = np.full(n_bins, np.nan)
+    hi = np.full(n_bins, np.nan)
+    np.fmin.at(lo, idx, y)
+    np.fmax.at(hi, idx, y)
+    return 0.5 * (edges[1:] + edges[:-1]), lo, hi
+
+
+def fig14(ts, ys, fn_front_N, v_bins, rms_p_MPa):
+    """Fig. 14: (a) displacement, (b) velocity, (c) front normal force vs time, (d) RMS non-zero pressure vs speed."""
+    fig, ax = plt.subplots(2, 2, figsize=(10, 7))
+    ax[0, 0].plot(ts, ys[:, 0])
+    ax[0, 0].set(xlabel="time [s]", ylabel="sliding displacement [m]", title="(a)")
+    ax[0, 1].plot(ts, ys[:, 1])
+    ax[0, 1].set(xlabel="time [s]", ylabel="sliding velocity [m/s]", title="(b)")
+    tc, lo, hi = envelope(ts, fn_front_N)
+    ax[1, 0].fill_between(tc, lo, hi, lw=0)
+    ax[1, 0].set(xlabel="time [s]", ylabel="front normal force [N]", title="(c)")
+    ax[1, 1].plot(v_bins, rms_p_MPa, "o-")
+    ax[1, 1].set(xlabel="sliding velocity [m/s]", ylabel="RMS non-zero pressure [MPa]", title="(d)")
+    fig.tight_layout()
+    return fig
+
+
+def fig21(ts, ys, paper=None):
+    """Fig. 21: sliding displacement and velocity against time, with the paper's maxima marked."""
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    ax[0].plot(ts, ys[:, 0], label="jaxsled")
+    ax[1].plot(ts, ys[:, 1], label="jaxsled")
+    if paper:
+        ax[0].plot([paper["total_time_s"]], [paper["max_displacement_m"]], "k*", ms=10, label="paper (computation)")
+        ax[1].plot([paper["total_time_s"]], [paper["max_velocity_m_s"]], "k*", ms=10, label="paper (computation)")
+    ax[0].set(xlabel="time [s]", ylabel="sliding displacement [m]", title="(a) displacement")
+    ax[1].set(xlabel="time [s]", ylabel="sliding velocity [m/s]", title="(b) velocity")
+    for a in ax:
+        a.legend()
+    fig.tight_layout()
+    return fig
+
+
+def fig22(ts, pitch_rad, labels=("jaxsled",)):
+    """Fig. 22: pitch angle [deg] against time (one or several runs)."""
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for (t, p), lab in zip(zip(np.atleast_2d(ts) if np.ndim(ts) > 1 else [ts], [pitch_rad] if np.ndim(pitch_rad) == 1 else pitch_rad), labels):
+        tc, lo, hi = envelope(t, np.degrees(p))
+        ax.fill_between(tc, lo, hi, lw=0, alpha=0.7, label=lab)
+    ax.axhline(0.04, color="k", ls=":", lw=1)
+    ax.axhline(-0.04, color="k", ls=":", lw=1, label="paper bound 0.04 deg")
+    ax.set(xlabel="time [s]", ylabel="pitch angle [deg]")
+    ax.legend()
+    fig.tight_layout()
+    return fig
+
+
+def fig23(ts, ay_m_s2):
+    """Fig. 23: front-slipper vertical acceleration [g] against time (min/max envelope)."""
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    tc, lo, hi = envelope(ts, np.asarray(ay_m_s2) / G_M_S2)
+    ax.fill_between(tc, lo, hi, lw=0)
+    ax.set(xlabel="time [s]", ylabel="front-slipper a_y [g]")
+    fig.tight_layout()
+    return fig
+
+
+def fig24(v_centres, rms_g, paper_point=(1700.0, 65.3), label="jaxsled"):
+    """Fig. 24: RMS front-slipper a_y [g] against sliding velocity, with the paper's value at 1700 m/s."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(v_centres, rms_g, "o-", label=label)
+    if paper_point:
+        ax.plot(*paper_point, "k*", ms=12, label=f"paper: {paper_point[1]} g at {paper_point[0]:.0f} m/s")
+    ax.set(xlabel="sliding velocity [m/s]", ylabel="RMS a_y front [g]")
+    ax.legend()
+    fig.tight_layout()
+    return fig
+
+
+def fig26(ts, ay_m_s2, fmax_hz=2000.0, fs_hz=10_000.0):
+    """Fig. 26: spectrogram of the front a_y up to fmax_hz, from a_y box-averaged to fs_hz (anti-aliased)."""
+    ts, ay = np.asarray(ts), np.asarray(ay_m_s2) / G_M_S2
+    edges = np.arange(ts[0], ts[-1], 1.0 / fs_hz)
+    idx = np.clip(np.searchsorted(edges, ts, side="right") - 1, 0, edges.size - 1)
+    sums = np.bincount(idx, weights=ay, minlength=edges.size)
+    counts = np.maximum(np.bincount(idx, minlength=edges.size), 1)
+    signal = sums / counts
+    fig, ax = plt.subplots(figsize=(8, 4))
+    nfft = 1024 if signal.size > 4096 else max(64, 2 ** int(np.log2(max(signal.size // 4, 64))))
+    _, _, _, im = ax.specgram(signal, NFFT=nfft, Fs=fs_hz, noverlap=nfft // 2, scale="dB", cmap="viridis")
+    ax.set_ylim(0, fmax_hz)
+    ax.set(xlabel="time [s]", ylabel="frequency [Hz]", title="front a_y PSD [dB re 1 g^2/Hz]")
+    fig.colorbar(im, ax=ax)
+    fig.tight_layout()
+    return fig

@@ -153,10 +153,10 @@ def load_case(name_or_folder="dang2022", seed=None, track=None):
     slippers = Slippers.from_arrays(sl["xi_m"], sl["eta_m"], sl["gap_m"], sl["stiffness_N_per_m_e"],
                                     sl["exponent"], sl["damping_N_s_per_m"], sl["dmax_m"], sl["area_m2"])
     tr = spec["track"]
-    spectrum = TrackSpectrum(**{k: v for k, v in tr.items() if k not in ("length_m", "ds_m", "seed")})
+    spectrum = TrackSpectrum(**{k: v for k, v in tr.items() if k not in ("length_m", "ds_m", "seed", "x0_m")})
     if track is None:
         s = tr.get("seed", 0) if seed is None else seed
-        batched = synthesize(spectrum, tr["length_m"], tr["ds_m"], [s])
+        batched = synthesize(spectrum, tr["length_m"], tr["ds_m"], [s], x0_m=tr.get("x0_m", 0.0))
         track = jax.tree.map(lambda a: a[0], batched)
     return Case(slippers=slippers, loads=load_loads(folder), track=track, friction=_friction_from(spec["friction"]),
                 friction_v_reg_m_s=float(spec.get("friction_v_reg_m_s", 0.01)), t_end_s=float(spec["t_end_s"]),

@@ -32,12 +32,12 @@ def impact_force(d, d_dot, K, e, c, dmax):
 
 
 def smooth_impact_force(d, d_dot, K, e, c, dmax, width_m):
-    """Smooth IMPACT force [N]: softplus positive part of d (width width_m), quintic step, softplus outer max.
+    """Smooth IMPACT force [N]: softplus positive part of d (width width_m) and softplus outer max (Eq. 7).
 
     Tends to `impact_force` as width_m -> 0 (the force scale of the outer softplus is K width_m^e).
     """
     d_s = width_m * jax.nn.softplus(d / width_m)
-    raw = K * d_s**e + step5(d_s, 0.0, 0.0, dmax, c) * d_dot
+    raw = K * d_s**e + step3(d_s, 0.0, 0.0, dmax, c) * d_dot
     f_w = K * width_m**e
     return f_w * jax.nn.softplus(raw / f_w)
 
@@ -70,7 +70,7 @@ class ExactContact(eqx.Module):
 
 
 class SmoothContact(eqx.Module):
-    """Smoothed IMPACT law (softplus, quintic step) of width width_m [m]; tends to ExactContact as width_m -> 0."""
+    """Smoothed IMPACT law (softplus for both max operations) of width width_m [m]; tends to ExactContact as width_m -> 0."""
 
     width_m: float = 1e-7
 

@@ -192,11 +192,12 @@ _solve_jit = eqx.filter_jit(solve)
 
 def check(ts, ys, result, case, t1_s, what="simulation"):
     """Raise SimulationError for a failed solver result, a non-finite state or leaving the track profile."""
-    res = np.asarray(result._value if hasattr(result, "_value") else result)
-    if np.any(res != 0):
-        msg = diffrax.RESULTS[int(np.ravel(res)[np.flatnonzero(np.ravel(res))[0]])] if hasattr(diffrax.RESULTS, "__getitem__") else res
+    codes = np.ravel(np.asarray(result._value))
+    if np.any(codes != 0):
+        first = int(codes[np.flatnonzero(codes)[0]])
+        msg = diffrax.RESULTS._index_to_message[first]
         raise SimulationError(f"{what}: the solver failed before t = {t1_s} s ({msg}); "
-                              "raise max_steps or change the scheme")
+                              f"{int(np.sum(codes != 0))} of {codes.size} runs failed")
     y = np.asarray(ys)
     finite_rows = np.isfinite(np.asarray(ts))
     yv = y[finite_rows] if y.ndim == 2 else y
@@ -210,16 +211,23 @@ def check(ts, ys, result, case, t1_s, what="simulation"):
     if np.any(x_reached > x_end):
         raise SimulationError(f"{what}: the sled reached x = {np.max(x_reached):.1f} m, beyond the track profile "
                               f"(ends at {np.max(x_end):.1f} m); supply a longer profile")
+    rear = float(np.min(np.asarray(case.slippers.xi_m)))
+    x_start = np.min(yv[..., dynamics.X]) + rear
+    if np.any(x_start < np.asarray(case.track.x0_m)):
+        raise SimulationError(f"{what}: the rear slipper was at x = {np.min(x_start):.2f} m, before the track "
+                              f"profile starts ({np.min(np.asarray(case.track.x0_m)):.2f} m); supply a longer profile")
     sag = np.abs(yv[..., dynamics.Y]).max()
     if sag > 0.5:
         raise SimulationError(f"{what}: the sled left the rail (|y| = {sag:.3f} m > 0.5 m)")
 
 
-def simulate(case, t0_s=0.0, t1_s=None, y0=None, scheme=None, save=None, adjoint=None, progress=False):
+def simulate(case, t0_s=0.0, t1_s=None, y0=None, scheme=None, save=None, adjoint=None, progress=False,
+             max_steps=None):
     """Integrate `case` from t0_s to t1_s [s] (default: t_end_s) and return a checked Solution.
 
     y0 defaults to rest at x = 0 on the rail; scheme defaults to `rk4()`; save to `SaveSteps()`;
-    progress=True prints the fraction of the time span done (every 10 %).
+    progress=True prints the fraction of the time span done (every 10 %); max_steps defaults to
+    the scheme's bound for the span (`Scheme.max_steps`).
     """
     scheme = DEFAULT_SCHEME() if scheme is None else scheme
     save = SaveSteps() if save is None else save
@@ -229,7 +237,7 @@ def simulate(case, t0_s=0.0, t1_s=None, y0=None, scheme=None, save=None, adjoint
     y0 = dynamics.rest_state(case) if y0 is None else jnp.asarray(y0, dtype=jnp.float64)
     if y0.shape != (STATE_SIZE,):
         raise ValueError(f"simulate: y0 has shape {y0.shape}; expected ({STATE_SIZE},)")
-    n = scheme.max_steps(t1_s - t0_s)
+    n = scheme.max_steps(t1_s - t0_s) if max_steps is None else int(max_steps)
     ts, ys, result, nsteps = _solve_jit(case, y0, t0_s, t1_s, scheme, save, n, adjoint, progress)
     check(ts, ys, result, case, t1_s)
     if isinstance(save, SaveSteps):

@@ -89,9 +89,8 @@ class TrackProfile(eqx.Module):
     """Rail-top height on a uniform grid, x_m = x0_m + k ds_m, with C1 cubic Hermite interpolation.
 
     The nodal slopes are central differences, so height and slope are continuous; each cell
-    stores its cubic's coefficients (one gather per evaluation). Evaluation outside the grid
-    extrapolates the end cells' cubics; `solve.simulate` checks that a run stayed on the profile
-    and raises otherwise.
+    stores its cubic's coefficients (one gather per evaluation). Outside the grid the end heights
+    are held; `solve.simulate` checks that a run stayed on the profile and raises otherwise.
     """
 
     x0_m: jax.Array
@@ -107,7 +106,7 @@ class TrackProfile(eqx.Module):
         """Rail-top height [m] and slope dh/dx [m/m] at track position x_m [m]."""
         u = (x_m - self.x0_m) / self.ds_m
         i = jnp.clip(jnp.floor(u), 0, self.coeffs.shape[-2] - 1)
-        t = u - i
+        t = jnp.clip(u - i, 0.0, 1.0)
         c = self.coeffs[i.astype(jnp.int32)]
         c0, c1, c2, c3 = c[..., 0], c[..., 1], c[..., 2], c[..., 3]
         h = c0 + t * (c1 + t * (c2 + t * c3))

@@ -1,0 +1,33 @@
+"""Shared fixtures: float64 (imported with jaxsled), one core for XLA, and small hand-built cases."""
+
+from jaxsled import runtime
+
+if not runtime.backend_started():
+    runtime.pin(1)
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import jaxsled  # noqa: E402
+from jaxsled.case import Case, Slippers  # noqa: E402
+from jaxsled.friction import ConstantFriction  # noqa: E402
+from jaxsled.loads import Loads  # noqa: E402
+from jaxsled.track import flat_profile  # noqa: E402
+
+
+def make_case(gap_m=1.9e-3, K=2e10, e=1.5, c=5e4, dmax_m=1e-5, mu=0.0, thrust_N=0.0, mass_kg=600.0,
+              inertia_kg_m2=900.0, lift_N=0.0, drag_N=0.0, track=None, xi_m=(1.8, 0.0, -1.8), eta_m=-0.3,
+              contact=None, t_end_s=1.0):
+    """A small case with constant loads and mass (flat rail by default)."""
+    loads = Loads.from_tables([0.0, 100.0], [thrust_N, thrust_N], [0.0, 100.0], [mass_kg, mass_kg],
+                              [inertia_kg_m2, inertia_kg_m2], [0.0, 10.0], [lift_N, lift_N], [drag_N, drag_N],
+                              [0.0, 0.0])
+    slippers = Slippers.from_arrays(np.asarray(xi_m), eta_m, gap_m, K, e, c, dmax_m, 0.02)
+    track = flat_profile(200.0, 0.05, x0_m=-50.0) if track is None else track
+    kw = {} if contact is None else {"contact": contact}
+    return Case(slippers=slippers, loads=loads, track=track, friction=ConstantFriction(mu), t_end_s=t_end_s, **kw)
+
+
+@pytest.fixture(scope="session")
+def paper_case():
+    return jaxsled.load_case("dang2022")

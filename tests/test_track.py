@@ -1,0 +1,71 @@
+import jax
+import numpy as np
+import pytest
+
+from jaxsled import track
+from jaxsled.track import TrackSpectrum
+
+
+@pytest.mark.parametrize("family", ["german_low", "fra5"])
+def test_variance_matches_psd_integral(family):
+    spec = TrackSpectrum(family=family, scale=1.0, wavelength_min_m=0.5, wavelength_max_m=50.0,
+                         short_band_psd_m2_per_rad_m=1e-11, short_band_min_m=0.5, short_band_max_m=2.0)
+    prof = track.synthesize(spec, 20_000.0, 0.1, [1, 2, 3, 4])
+    var = float(np.mean(np.var(np.asarray(prof.heights_m), axis=1)))
+    assert var == pytest.approx(spec.variance_m2(), rel=0.03)
+
+
+def test_batch_is_one_call_and_seeds_differ():
+    spec = TrackSpectrum(scale=0.1)
+    prof = track.synthesize(spec, 100.0, 0.05, [0, 1, 0])
+    h = np.asarray(prof.heights_m)
+    assert h.shape[0] == 3
+    np.testing.assert_array_equal(h[0], h[2])
+    assert not np.allclose(h[0], h[1])
+
+
+def test_psd_conventions():
+    om = np.array([0.1, 1.0, 5.0])
+    fra = np.asarray(track.fra_psd(om, 6))
+    expected = 0.25 * 0.0339e-4 * 0.8245**2 / (om**2 * (om**2 + 0.8245**2))
+    np.testing.assert_allclose(fra, expected)
+    ger = np.asarray(track.german_psd(om, "german_high"))
+    np.testing.assert_allclose(ger, 1.080e-6 * 0.8246**2 / ((om**2 + 0.0206**2) * (om**2 + 0.8246**2)))
+
+
+def test_detrend_removes_linear_trend():
+    x = np.linspace(0.0, 100.0, 501)
+    wave = 1e-4 * np.sin(2 * np.pi * x / 7.0)
+    out = track.detrend(x, wave + 3e-3 + 2e-5 * x)
+    np.testing.assert_allclose(out, wave - np.polyval(np.polyfit(x, wave, 1), x), atol=1e-12)
+    assert abs(np.polyfit(x, out, 1)[0]) < 1e-12
+
+
+def test_interpolation_is_c1_and_reproduces_nodes():
+    rng = np.random.default_rng(0)
+    h = rng.normal(size=50) * 1e-3
+    prof = track.profile_from_heights(h, 0.1, x0_m=2.0)
+    nodes = 2.0 + 0.1 * np.arange(50)
+    np.testing.assert_allclose(np.asarray(prof.height(nodes[:-1])), h[:-1], atol=1e-15)
+    eps = 1e-9
+    for xk in nodes[1:-1]:
+        hl, sl = prof.height_and_slope(xk - eps)
+        hr, sr = prof.height_and_slope(xk + eps)
+        assert float(hl) == pytest.approx(float(hr), abs=1e-10)
+        assert float(sl) == pytest.approx(float(sr), abs=1e-6)
+    # slope is the derivative of height
+    x = 3.333
+    fd = (prof.height(x + 1e-7) - prof.height(x - 1e-7)) / 2e-7
+    assert float(prof.slope(x)) == pytest.approx(float(fd), rel=1e-5)
+    assert float(jax.grad(prof.height)(x)) == pytest.approx(float(prof.slope(x)), rel=1e-10)
+
+
+def test_measured_profile_loader(tmp_path):
+    x = np.linspace(0.0, 10.0, 201)
+    h = 1e-4 * np.sin(x) + 5e-4 * x
+    p = tmp_path / "rail.csv"
+    np.savetxt(p, np.c_[x, h], delimiter=",", header="position_m,height_m", comments="")
+    prof = track.load_profile_csv(p)
+    assert float(prof.ds_m) == pytest.approx(0.05)
+    hd = track.detrend(x, h)
+    np.testing.assert_allclose(np.asarray(prof.heights_m), hd, atol=1e-12)

@@ -1,0 +1,88 @@
+import numpy as np
+import pytest
+
+import jaxsled
+from jaxsled import track
+from jaxsled.case import Slippers, WearProfile
+from jaxsled.loads import Loads
+
+from .conftest import make_case
+
+ARGS = dict(thrust_t_s=[0, 1], thrust_N=[0, 1], mass_t_s=[0, 1], mass_kg=[1, 1], inertia_kg_m2=[1, 1],
+            aero_mach=[0, 1], lift_N=[0, 0], drag_N=[0, 0], pitch_moment_N_m=[0, 0])
+
+
+def test_negative_gap():
+    with pytest.raises(ValueError, match=r"slippers.gap_m: value -0.001 .*expected > 0"):
+        Slippers.from_arrays([1.0, -1.0], -0.3, -1e-3, 1e10, 1.5, 1e4, 1e-5, 0.02)
+
+
+def test_wrong_number_of_slipper_values():
+    with pytest.raises(ValueError, match=r"slippers.stiffness: 2 values for 3 slippers"):
+        Slippers.from_arrays([1.0, 0.0, -1.0], -0.3, 1e-3, [1e10, 1e10], 1.5, 1e4, 1e-5, 0.02)
+
+
+def test_unsorted_table():
+    with pytest.raises(ValueError, match=r"thrust t_s: expected strictly increasing values; got 0.5 after 1.0"):
+        Loads.from_tables(**{**ARGS, "thrust_t_s": [0.0, 1.0, 0.5], "thrust_N": [0, 1, 2]})
+
+
+def test_nan_in_table_and_negative_mass():
+    with pytest.raises(ValueError, match=r"drag_N: value nan at index 1 is not finite"):
+        Loads.from_tables(**{**ARGS, "drag_N": [0.0, np.nan]})
+    with pytest.raises(ValueError, match=r"mass_kg: value -1.0 .*expected > 0"):
+        Loads.from_tables(**{**ARGS, "mass_kg": [1.0, -1.0]})
+
+
+def test_length_mismatch():
+    with pytest.raises(ValueError, match=r"lift_N: 3 values for 2 abscissae"):
+        Loads.from_tables(**{**ARGS, "lift_N": [0, 0, 0]})
+
+
+def test_nan_in_profile_and_unsorted_positions(tmp_path):
+    with pytest.raises(ValueError, match=r"height_m is not finite at row 2"):
+        track.profile_from_samples([0, 1, 2, 3], [0, 0, np.nan, 0])
+    with pytest.raises(ValueError, match=r"position_m must be strictly increasing; row 2 has 1.0 after 2.0"):
+        track.profile_from_samples([0, 2, 1, 3], [0, 0, 0, 0])
+    p = tmp_path / "bad.csv"
+    p.write_text("x,height_m\n0,0\n1,0\n")
+    with pytest.raises(ValueError, match=r"missing column 'position_m'"):
+        track.load_profile_csv(p)
+
+
+def test_bad_spectrum_and_wear():
+    with pytest.raises(ValueError, match=r"TrackSpectrum.scale = -1.0"):
+        track.TrackSpectrum(scale=-1.0)
+    with pytest.raises(ValueError, match=r"TrackSpectrum.family = 'fra9'"):
+        track.TrackSpectrum(family="fra9")
+    with pytest.raises(ValueError, match=r"wear.h_m: value -1e-05"):
+        WearProfile.from_table([0.0, 10.0], [0.0, -1e-5])
+    with pytest.raises(ValueError, match=r"does not resolve the shortest wavelength"):
+        track.synthesize(track.TrackSpectrum(), 100.0, 0.2, [0])
+
+
+def test_bad_times_and_off_track():
+    case = make_case()
+    with pytest.raises(ValueError, match=r"t0_s = 1.0, t1_s = 0.5"):
+        jaxsled.simulate(case, 1.0, 0.5)
+    fast = make_case(thrust_N=6e5)  # 1000 m/s^2 on a 200 m profile: runs off its end
+    with pytest.raises(jaxsled.SimulationError, match=r"beyond the track profile"):
+        jaxsled.simulate(fast, 0.0, 1.0)
+
+
+def test_max_steps_is_an_error():
+    import diffrax
+
+    from jaxsled import solve
+
+    scheme = solve.adaptive(diffrax.Tsit5(), dtmax_s=1e-3)
+    with pytest.raises(jaxsled.SimulationError, match=r"solver failed"):
+        jaxsled.simulate(make_case(), 0.0, 0.5, scheme=scheme, max_steps=10)
+
+
+def test_divergence_is_an_error():
+    from jaxsled import solve
+
+    case = make_case(K=1e14, c=0.0)
+    with pytest.raises(jaxsled.SimulationError, match=r"non-finite|left the rail"):
+        jaxsled.simulate(case, 0.0, 0.05, y0=[0, 0, 1e-3, -5.0, 0, 0, 0], scheme=solve.rk4(1e-4))

@@ -26,7 +26,8 @@ def main(argv=None):
     p.add_argument("--quick", action="store_true", help="first 1.2 s only: a smoke test in well under a minute")
     p.add_argument("--scheme", default=None, help="solver scheme name: rk4, symplectic_euler (default: the package default)")
     a = p.parse_args(argv)
-    runtime.pin(1)  # a single integration stream runs fastest on one core (see jaxsled.runtime)
+    if not runtime.backend_started():
+        runtime.pin(1)  # a single integration stream runs fastest on one core (see jaxsled.runtime)
 
     import numpy as np
 

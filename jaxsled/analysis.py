@@ -145,3 +145,8 @@ def comparison_markdown(summary, targets=PAPER_TARGETS, title="Computation witho
     for k, ours, paper, rel, crit in comparison_rows(summary, targets):
         lines.append(f"| `{k}` | {ours:.5g} | {paper:.5g} | {rel:+.1%} | {crit} |")
     return "\n".join(lines) + "\n"
+
+
+def rms_from_saved(ts, ys):
+    """Traceable RMS front a_y [m/s^2] between the first and last saved times, from I_ay2 (for AD)."""
+    return jnp.sqrt((ys[-1, AY2] - ys[0, AY2]) / (ts[-1] - ts[0]))

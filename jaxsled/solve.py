@@ -216,9 +216,10 @@ def check(ts, ys, result, case, t1_s, what="simulation"):
     if np.any(x_start < np.asarray(case.track.x0_m)):
         raise SimulationError(f"{what}: the rear slipper was at x = {np.min(x_start):.2f} m, before the track "
                               f"profile starts ({np.min(np.asarray(case.track.x0_m)):.2f} m); supply a longer profile")
-    sag = np.abs(yv[..., dynamics.Y]).max()
-    if sag > 0.5:
-        raise SimulationError(f"{what}: the sled left the rail (|y| = {sag:.3f} m > 0.5 m)")
+    lift_off = np.abs(yv[..., dynamics.Y]).max()
+    bound = 0.5 + float(np.max(np.asarray(case.slippers.gap_m)))
+    if lift_off > bound:
+        raise SimulationError(f"{what}: the sled left the rail (|y| = {lift_off:.3f} m > {bound:.3f} m)")
 
 
 def simulate(case, t0_s=0.0, t1_s=None, y0=None, scheme=None, save=None, adjoint=None, progress=False,

@@ -1,0 +1,81 @@
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxsled
+from jaxsled import analysis, contact, dynamics, solve
+from jaxsled.loads import G_M_S2
+
+from .conftest import make_case
+
+
+def test_free_flight_is_ballistic():
+    case = make_case(gap_m=1.0)
+    y0 = jnp.array([0.0, 10.0, 0.3, 2.0, 0.0, 0.01, 0.0])
+    sol = jaxsled.simulate(case, 0.0, 0.2, y0=y0, scheme=solve.rk4(1e-4))
+    t = np.asarray(sol.ts)
+    ys = np.asarray(sol.ys)
+    np.testing.assert_allclose(ys[:, 0], 10.0 * t, atol=1e-12)
+    np.testing.assert_allclose(ys[:, 2], 0.3 + 2.0 * t - 0.5 * G_M_S2 * t**2, atol=1e-12)
+    np.testing.assert_allclose(ys[:, 4], 0.01 * t, atol=1e-12)
+
+
+def _energy(case, y):
+    sl = case.slippers
+    m, J = case.loads.mass_and_inertia(0.0)
+    _, _, z, _, _, _ = dynamics.slipper_kinematics(y, case)
+    e = sl.exponent
+    pot = lambda d: jnp.where(d > 0, sl.stiffness * jnp.where(d > 0, d, 0.0) ** (e + 1) / (e + 1), 0.0)
+    elastic = jnp.sum(pot(-z) + pot(z - sl.gap_m))
+    return 0.5 * m * (y[1] ** 2 + y[3] ** 2) + 0.5 * J * y[5] ** 2 + m * case.gravity_m_s2 * y[2] + elastic
+
+
+def test_energy_conserved_without_damping_and_friction():
+    case = make_case(c=0.0, mu=0.0)
+    y0 = jnp.array([0.0, 0.0, 2e-4, -0.3, 0.0, 0.2, 0.0])  # drop with a pitch rate: impacts top and bottom
+    sol = jaxsled.simulate(case, 0.0, 0.05, y0=y0, scheme=solve.rk4(1e-6))
+    e = np.array([float(_energy(case, y)) for y in np.asarray(sol.ys)[::500]])
+    scale = 0.5 * 600.0 * 0.3**2
+    assert np.max(np.abs(e - e[0])) / scale < 1e-5
+    # the run did hit the rail: otherwise this test says nothing
+    out = analysis.step_outputs(sol, case)
+    assert np.max(np.abs(out["normal_N"])) > 1e3
+
+
+def _contact_case_and_state():
+    case = make_case(c=5e4, mass_kg=600.0)
+    sag = contact.static_sag(600.0 * G_M_S2 / 3, 2e10, 1.5)
+    assert sag > 1.4e-5  # oscillation below stays deeper than DMAX: the force law is smooth there
+    return case, jnp.array([0.0, 1.0, -sag + 2e-6, 0.0, 0.0, 2e-4, 0.0])
+
+
+@pytest.mark.parametrize("make_scheme,order", [(solve.rk4, 4), (solve.symplectic_euler, 1)])
+def test_order_of_convergence(make_scheme, order):
+    case, y0 = _contact_case_and_state()
+    t1 = 0.02
+
+    def final(dt):
+        ts, ys, res, n = solve.solve(case, y0, 0.0, t1, make_scheme(dt), solve.SaveEnd(), int(t1 / dt) + 5)
+        return np.asarray(ys[-1, :6])
+
+    ref = final(1e-7 if order == 1 else 2.5e-7)
+    dts = [4e-5, 2e-5, 1e-5] if order == 4 else [4e-6, 2e-6, 1e-6]
+    errs = [np.max(np.abs((final(dt) - ref)[[2, 3]]) / np.array([2e-6, 2e-6 / 1e-3])) for dt in dts]
+    slopes = np.diff(np.log(errs)) / np.diff(np.log(dts))
+    assert np.all(np.abs(slopes - order) < 0.35), (errs, slopes)
+
+
+def test_front_acceleration_output_matches_state_derivative():
+    case, y0 = _contact_case_and_state()
+    d, out = dynamics.evaluate(0.0, y0, case)
+    rx = case.slippers.xi_m[0]
+    assert float(out["ay_front_m_s2"]) == pytest.approx(float(d[3] + d[5] * rx - y0[5] ** 2 * case.slippers.eta_m[0]))
+    assert float(d[6]) == pytest.approx(float(out["ay_front_m_s2"]) ** 2)
+
+
+def test_paper_case_short_run_is_sane(paper_case):
+    sol = jaxsled.simulate(paper_case, 0.0, 0.05)
+    ys = np.asarray(sol.ys)
+    assert ys[-1, 1] > 0  # thrust moves it forward
+    assert np.all(np.abs(ys[:, 4]) < 1e-2)

@@ -1,0 +1,40 @@
+"""The --quick experiment and the notebook run end to end."""
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_reproduce_paper_quick(tmp_path):
+    from experiments import reproduce_paper
+
+    summary = reproduce_paper.main(["--quick", "--out", str(tmp_path)])
+    written = json.loads((tmp_path / "summary.json").read_text())
+    for key in ("total_time_s", "max_displacement_m", "max_velocity_m_s", "max_abs_normal_force_front_N",
+                "rms_nonzero_pressure_mach5_MPa", "contact_sign_ratio", "rms_ay_front_g_at_1700",
+                "max_abs_ay_front_g", "max_abs_pitch_deg", "wall_s"):
+        assert key in written
+    assert written["max_velocity_m_s"] == pytest.approx(summary["max_velocity_m_s"])
+    assert 50.0 < written["max_velocity_m_s"] < 400.0  # 1.2 s of the first stage
+    for name in ("fig14_inputs.png", "fig21_displacement_velocity.png", "fig22_pitch.png", "fig23_ay_front.png",
+                 "fig24_rms_vs_velocity.png", "fig26_spectrogram.png", "comparison.md"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert "| `max_velocity_m_s` |" in (tmp_path / "comparison.md").read_text()
+
+
+def test_notebook_runs(tmp_path):
+    nbformat = pytest.importorskip("nbformat")
+    nbclient = pytest.importorskip("nbclient")
+    nb = nbformat.read(ROOT / "notebooks" / "01_paper_case.ipynb", as_version=4)
+    os.environ["JAXSLED_NB_T_END"] = "0.4"
+    try:
+        nbclient.NotebookClient(nb, timeout=600, kernel_name="python3",
+                                resources={"metadata": {"path": str(tmp_path)}}).execute()
+    finally:
+        os.environ.pop("JAXSLED_NB_T_END")
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
+    assert not [o for o in outputs if o.get("output_type") == "error"]

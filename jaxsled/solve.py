@@ -1,8 +1,9 @@
 """One simulation entry point, `simulate`, over diffrax; its behaviour is set by a `Scheme` and a `Save`.
 
 Schemes (solver + step control) offered:
-- `rk4(dt_s)`: classical RK4 at a fixed step, written as a diffrax explicit RK solver (`RK4`);
-- `symplectic_euler(dt_s)`: semi-implicit (symplectic) Euler on the flat state, a diffrax solver;
+- `symplectic_euler(dt_s)` (the default, dt = 5e-6 s): semi-implicit Euler on the flat state,
+  written as a diffrax solver class (`SymplecticEuler`);
+- `rk4(dt_s)`: classical RK4 at a fixed step, a diffrax solver class (`RK4`);
 - `adaptive(solver, rtol, atol, dtmax_s)`: any diffrax solver (Tsit5, Dopri5, ...) with a PID
   controller and a step cap (uncapped controllers step over impacts);
 - `implicit(solver, ...)`: the Kvaerno implicit solvers with the same capped PID control.
@@ -140,7 +141,9 @@ def implicit(solver=None, rtol=1e-6, atol=1e-9, dtmax_s=2e-5):
                   dtmax_s=dtmax_s)
 
 
-DEFAULT_SCHEME = rk4
+# The default is the cheapest scheme that met the accuracy target in `experiments.benchmark`
+# (ensemble-mean RMS within 3 % and 2 standard errors of RK4 at dt = 1e-6 s); see docs/results.md.
+DEFAULT_SCHEME = symplectic_euler
 
 
 class Solution(eqx.Module):
@@ -256,7 +259,8 @@ def simulate(case, t0_s=0.0, t1_s=None, y0=None, scheme=None, save=None, adjoint
              max_steps=None):
     """Integrate `case` from t0_s to t1_s [s] (default: t_end_s) and return a checked Solution.
 
-    y0 defaults to rest at x = 0 on the rail; scheme defaults to `rk4()`; save to `SaveSteps()`;
+    y0 defaults to rest at x = 0 on the rail; scheme defaults to `symplectic_euler()` (dt = 5e-6 s);
+    save to `SaveSteps()`;
     progress=True prints the fraction of the time span done (every 10 %); max_steps defaults to
     the scheme's bound for the span (`Scheme.max_steps`).
     """

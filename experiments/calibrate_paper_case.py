@@ -3,7 +3,7 @@ max displacement 6916 m and max velocity 1760 m/s at t_total = 9.475 s (Table 2)
 
 Knobs: alpha scales the two equivalent-thrust levels before t2 (first and second stage pushing),
 beta the third-stage level. Newton iteration on (alpha, beta) with finite-difference Jacobians,
-each evaluation one full run with the package's default scheme. Writes the levels into
+each evaluation one full run with the package's default scheme on track seed 0. Writes the levels into
 case.json and regenerates thrust.csv (experiments.build_paper_case).
 
     python -m experiments.calibrate_paper_case [--iterations 3]
@@ -28,7 +28,6 @@ def main(argv=None):
 
     import jaxsled
     from experiments import build_paper_case as bpc
-    from jaxsled.case import load_loads
 
     spec_path = bpc.OUT / "case.json"
     base = json.loads(spec_path.read_text())["thrust_levels_N"]
@@ -37,7 +36,6 @@ def main(argv=None):
     def run(levels):
         bpc.write(levels)
         case = jaxsled.load_case(track=case0.track)
-        assert load_loads(bpc.OUT) is not None
         sol = jaxsled.simulate(case)
         ys = np.asarray(sol.ys)
         return np.array([ys[:, 0].max(), ys[:, 1].max()])

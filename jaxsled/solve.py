@@ -30,67 +30,66 @@ class SimulationError(RuntimeError):
     """A simulation did not produce a valid result."""
 
 
-class RK4(diffrax.AbstractSolver):
-    """Classical 4th-order Runge-Kutta for fixed steps (four vector-field evaluations, no error estimate).
+class AbstractFixedStep(diffrax.AbstractSolver):
+    """A one-step explicit scheme for constant steps: no error estimate, linear dense output."""
+
+    term_structure: ClassVar = diffrax.AbstractTerm
+    interpolation_cls: ClassVar = diffrax.LocalLinearInterpolation
+
+    def init(self, terms, t0, t1, y0, args):
+        return None
+
+    def func(self, terms, t0, y0, args):
+        return terms.vf(t0, y0, args)
+
+    def advance(self, f, t0, t1, y0):
+        """y(t1) from y(t0) with the vector field f(t, y)."""
+        raise NotImplementedError
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        del solver_state, made_jump
+        y1 = self.advance(lambda t, y: terms.vf(t, y, args), t0, t1, y0)
+        return y1, None, dict(y0=y0, y1=y1), None, diffrax.RESULTS.successful
+
+
+class RK4(AbstractFixedStep):
+    """Classical 4th-order Runge-Kutta (four vector-field evaluations a step).
 
     Written directly rather than through diffrax's general explicit-RK machinery, which costs
     more per step than the four evaluations here.
     """
 
-    term_structure: ClassVar = diffrax.AbstractTerm
-    interpolation_cls: ClassVar = diffrax.LocalLinearInterpolation
-
     def order(self, terms):
         return 4
 
-    def init(self, terms, t0, t1, y0, args):
-        return None
-
-    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
-        del solver_state, made_jump
+    def advance(self, f, t0, t1, y0):
         h = t1 - t0
-        f = lambda t, y: terms.vf(t, y, args)
         k1 = f(t0, y0)
         k2 = f(t0 + 0.5 * h, y0 + 0.5 * h * k1)
         k3 = f(t0 + 0.5 * h, y0 + 0.5 * h * k2)
         k4 = f(t1, y0 + h * k3)
-        y1 = y0 + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        return y1, None, dict(y0=y0, y1=y1), None, diffrax.RESULTS.successful
-
-    def func(self, terms, t0, y0, args):
-        return terms.vf(t0, y0, args)
+        return y0 + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-class SymplecticEuler(diffrax.AbstractSolver):
+class SymplecticEuler(AbstractFixedStep):
     """Semi-implicit Euler on a flat state: velocities first, then positions with the new velocities.
 
     One vector-field evaluation per step; first order; symplectic for conservative forces.
     Slots not listed as positions (velocities, accumulators) take an explicit Euler update.
     """
 
-    term_structure: ClassVar = diffrax.AbstractTerm
-    interpolation_cls: ClassVar = diffrax.LocalLinearInterpolation
     position_slots: tuple[int, ...] = eqx.field(static=True, default=POSITION_SLOTS)
     velocity_slots: tuple[int, ...] = eqx.field(static=True, default=VELOCITY_SLOTS)
 
     def order(self, terms):
         return 1
 
-    def init(self, terms, t0, t1, y0, args):
-        return None
-
-    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
-        del solver_state, made_jump
+    def advance(self, f, t0, t1, y0):
         dt = t1 - t0
-        f = terms.vf(t0, y0, args)
-        y1 = y0 + dt * f
+        d = f(t0, y0)
         pos, vel = jnp.array(self.position_slots), jnp.array(self.velocity_slots)
         # q1 = q0 + dt v1 = q0 + dt (v0 + dt a0)
-        y1 = y1.at[pos].add(dt * dt * f[vel])
-        return y1, None, dict(y0=y0, y1=y1), None, diffrax.RESULTS.successful
-
-    def func(self, terms, t0, y0, args):
-        return terms.vf(t0, y0, args)
+        return (y0 + dt * d).at[pos].add(dt * dt * d[vel])
 
 
 class Scheme(eqx.Module):

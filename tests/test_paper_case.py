@@ -1,0 +1,19 @@
+"""The whole paper run against the calibrated Table-2 targets (slow: about 15 s of integration)."""
+
+import numpy as np
+import pytest
+
+import jaxsled
+from jaxsled import analysis
+
+
+@pytest.mark.slow
+def test_whole_run_longitudinal_targets(paper_case):
+    sol = jaxsled.simulate(paper_case)
+    summary, _ = analysis.summarise(sol, paper_case)
+    assert summary["total_time_s"] == pytest.approx(9.475)
+    assert summary["max_displacement_m"] == pytest.approx(6916.0, rel=0.02)
+    assert summary["max_velocity_m_s"] == pytest.approx(1760.0, rel=0.02)
+    ts, ys = np.asarray(sol.ts), np.asarray(sol.ys)
+    rms = analysis.rms_by_speed(ts, ys, [400.0, 800.0, 1200.0, 1600.0], 50.0)
+    assert np.all(np.diff(rms) > 0), rms  # RMS a_y rises with speed (Fig. 24)

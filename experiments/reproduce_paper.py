@@ -33,7 +33,6 @@ def main(argv=None):
 
     import jaxsled
     from jaxsled import analysis, plots, solve
-    from jaxsled.loads import G_M_S2
 
     a.out.mkdir(parents=True, exist_ok=True)
     wall0 = time.perf_counter()

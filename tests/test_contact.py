@@ -1,10 +1,9 @@
 import jax
 import jax.numpy as jnp
-import numpy as np
 import pytest
 
 from jaxsled import contact, dynamics, solve
-from jaxsled.contact import ExactContact, SmoothContact
+from jaxsled.contact import ExactContact
 from jaxsled.loads import G_M_S2
 
 from .conftest import make_case

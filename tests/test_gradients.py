@@ -28,7 +28,6 @@ def setup():
 
 def objective(scaled, case, y0, base, adjoint):
     p = scaled * base
-    sl = case.slippers
     new = (jnp.full(3, p[0]), jnp.full(3, p[1]), jnp.full(3, p[2]), jnp.full(3, p[3]), jnp.full(3, p[4]))
     case = eqx.tree_at(lambda c: (c.slippers.gap_m, c.slippers.stiffness, c.slippers.damping, c.slippers.exponent,
                                   c.slippers.dmax_m), case, new)

@@ -1,7 +1,7 @@
 """Benchmark the solver schemes on the built-in paper case; writes benchmark.json.
 
-For each scheme: compile time and wall time of the whole 9.475 s paper run (one process pinned
-to one core), microseconds per step, steps taken; windows per second for batches of 1, 32 and
+For each scheme: compile time (first call less the second) and wall time of the whole 9.475 s
+paper run, timed on its second call (one process pinned to one core), microseconds per step, steps taken; windows per second for batches of 1, 32 and
 128 Mach-5 windows (0.2 s each at 1700 m/s, different track seeds) spread over both cores (one
 pinned process per core, half the batch each); and accuracy: the ensemble-mean RMS front a_y
 over 32 seeds with its standard error, against RK4 at dt = 1e-6 s on the same seeds.
@@ -46,19 +46,20 @@ def _worker(core, task, queue):
 
     import jaxsled
     from jaxsled import montecarlo as mc
+    from jaxsled import runtime
 
     case = jaxsled.load_case("dang2022")
     scheme = make_scheme(task["scheme"])
     if task["kind"] == "full":
         t = time.perf_counter()
-        sol = jaxsled.simulate(case, scheme=scheme, t1_s=0.01)
+        sol = jaxsled.simulate(case, scheme=scheme)  # compile (max_steps sizes the saved steps) and first run
         first = time.perf_counter() - t
         t = time.perf_counter()
         sol = jaxsled.simulate(case, scheme=scheme)
         wall = time.perf_counter() - t
         steps = int(sol.num_steps)
-        queue.put(dict(core=core, compile_s=first, wall_s=wall, steps=steps, us_per_step=wall / steps * 1e6,
-                       max_velocity_m_s=float(np.max(np.asarray(sol.ys)[:, 1]))))
+        queue.put(dict(core=core, compile_s=first - wall, first_call_s=first, wall_s=wall, steps=steps, us_per_step=wall / steps * 1e6,
+                       max_velocity_m_s=float(np.max(np.asarray(sol.ys)[:, 1])), runtime=runtime.describe()))
         return
     seeds = task["seeds"]
     w = mc.Window()
@@ -148,7 +149,7 @@ def main(argv=None):
                                      meets_target=bool(abs(mean - ref_mean) / ref_mean <= 0.03
                                                        and abs(mean - ref_mean) <= 2 * se_d))
         one = entry["windows"][0]
-        projected_full = one["steady_s"] * 9.475 / 0.2 * 1.2
+        projected_full = 2 * one["steady_s"] * 9.475 / 0.2 * 1.2  # run twice: compile, then timed
         if projected_full > a.budget_s:
             entry["full_run"] = dict(skipped=f"projected {projected_full:.0f} s > budget from the batch-1 window")
         else:

@@ -63,7 +63,7 @@ def main(argv=None):
     figs = {
         "fig14_inputs.png": plots.fig14(ts, ys, out["normal_front_N"], v_centres, rms_p),
         "fig21_displacement_velocity.png": plots.fig21(ts, ys, paper),
-        "fig22_pitch.png": plots.fig22(ts, ys[:, 4]),
+        "fig22_pitch.png": plots.fig22([(ts, ys[:, 4], "jaxsled")]),
         "fig23_ay_front.png": plots.fig23(ts, out["ay_front_m_s2"]),
         "fig24_rms_vs_velocity.png": plots.fig24(v_centres, rms_g),
         "fig26_spectrogram.png": plots.fig26(ts, out["ay_front_m_s2"]),

@@ -117,22 +117,22 @@ def summarise(solution, case, speed_half_width_m_s=25.0):
 
 
 PAPER_TARGETS = {
-    # key: (paper value, how it is compared, tolerance note)
-    "total_time_s": (9.475, "relative", "time of max velocity"),
-    "max_displacement_m": (6916.0, "relative", "within 2 %"),
-    "max_velocity_m_s": (1760.0, "relative", "within 2 %"),
-    "max_abs_normal_force_front_N": (2.4e5, "order", "of order 2.4e5 N"),
-    "rms_nonzero_pressure_mach5_MPa": (11.954, "order", "of order 12 MPa"),
-    "contact_sign_ratio": (1.036, "order", "near 1"),
-    "rms_ay_front_g_at_1700": (65.3, "relative", "within 15 %"),
-    "max_abs_pitch_deg": (0.04, "bound", "below 0.04 deg"),
+    # key: (paper value, criterion) for the computation without friction and wear (Table 2, Sec. V)
+    "total_time_s": (9.475, "time of max velocity"),
+    "max_displacement_m": (6916.0, "within 2 %"),
+    "max_velocity_m_s": (1760.0, "within 2 %"),
+    "max_abs_normal_force_front_N": (2.4e5, "of order 2.4e5 N"),
+    "rms_nonzero_pressure_mach5_MPa": (11.954, "of order 12 MPa"),
+    "contact_sign_ratio": (1.036, "near 1"),
+    "rms_ay_front_g_at_1700": (65.3, "within 15 %"),
+    "max_abs_pitch_deg": (0.04, "below 0.04 deg"),
 }
 
 
 def comparison_rows(summary, targets=PAPER_TARGETS):
     """Rows (key, ours, paper, relative difference, criterion) for a comparison table."""
     rows = []
-    for k, (paper, _, crit) in targets.items():
+    for k, (paper, crit) in targets.items():
         ours = summary[k]
         rows.append((k, ours, paper, (ours - paper) / paper, crit))
     return rows

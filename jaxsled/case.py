@@ -110,17 +110,6 @@ class Case(eqx.Module):
         return eqx.tree_at(lambda c: c.slippers.gap_m, self, gap)
 
 
-def _read_csv(path, columns):
-    path = Path(path)
-    with path.open() as f:
-        header = [c.strip() for c in f.readline().strip().split(",")]
-    missing = [c for c in columns if c not in header]
-    if missing:
-        raise ValueError(f"{path.name}: missing column(s) {missing}; found {header}, expected {list(columns)}")
-    data = np.genfromtxt(path, delimiter=",", names=True, comments="#")
-    return {c: np.atleast_1d(data[c]) for c in columns}
-
-
 def _friction_from(spec):
     law = spec.get("law", "constant")
     if law == "constant":
@@ -133,9 +122,9 @@ def _friction_from(spec):
 def load_loads(folder):
     """Loads from thrust.csv, mass.csv and aero.csv in a case folder."""
     folder = Path(folder)
-    thrust = _read_csv(folder / "thrust.csv", ("t_s", "thrust_N"))
-    mass = _read_csv(folder / "mass.csv", ("t_s", "mass_kg", "pitch_inertia_kg_m2"))
-    aero = _read_csv(folder / "aero.csv", ("mach", "lift_N", "drag_N", "pitch_moment_N_m"))
+    thrust = validate.read_csv_columns(folder / "thrust.csv", ("t_s", "thrust_N"))
+    mass = validate.read_csv_columns(folder / "mass.csv", ("t_s", "mass_kg", "pitch_inertia_kg_m2"))
+    aero = validate.read_csv_columns(folder / "aero.csv", ("mach", "lift_N", "drag_N", "pitch_moment_N_m"))
     spec = json.loads((folder / "case.json").read_text())
     return Loads.from_tables(thrust["t_s"], thrust["thrust_N"], mass["t_s"], mass["mass_kg"],
                              mass["pitch_inertia_kg_m2"], aero["mach"], aero["lift_N"], aero["drag_N"],

@@ -55,12 +55,12 @@ def fig21(ts, ys, paper=None):
     return fig
 
 
-def fig22(ts, pitch_rad, labels=("jaxsled",)):
-    """Fig. 22: pitch angle [deg] against time (one or several runs)."""
+def fig22(runs):
+    """Fig. 22: pitch angle [deg] against time; runs is a list of (ts, pitch_rad, label)."""
     fig, ax = plt.subplots(figsize=(8, 3.5))
-    for (t, p), lab in zip(zip(np.atleast_2d(ts) if np.ndim(ts) > 1 else [ts], [pitch_rad] if np.ndim(pitch_rad) == 1 else pitch_rad), labels):
-        tc, lo, hi = envelope(t, np.degrees(p))
-        ax.fill_between(tc, lo, hi, lw=0, alpha=0.7, label=lab)
+    for t, pitch, label in runs:
+        tc, lo, hi = envelope(t, np.degrees(pitch))
+        ax.fill_between(tc, lo, hi, lw=0, alpha=0.7, label=label)
     ax.axhline(0.04, color="k", ls=":", lw=1)
     ax.axhline(-0.04, color="k", ls=":", lw=1, label="paper bound 0.04 deg")
     ax.set(xlabel="time [s]", ylabel="pitch angle [deg]")

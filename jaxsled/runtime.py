@@ -1,7 +1,8 @@
 """CPU threading control for XLA, which must be set before JAX creates its CPU backend.
 
 XLA's CPU runtime dispatches small operations to a thread pool; inside an integration loop of
-tiny operations that costs more than it gains (measured 2-4x slower on 2 cores). `pin(n)` limits
+tiny operations that costs more than it gains (measured here: 66 against 15 us per RK4
+step on 2 cores, before other optimisations). `pin(n)` limits
 this process to n cores; `host_devices(n)` asks XLA for n CPU devices (for sharding a batch).
 Call either at the top of a script, before the first JAX computation.
 """

@@ -119,11 +119,6 @@ def symplectic_euler(dt_s=5e-6):
     return Scheme(SymplecticEuler(), diffrax.ConstantStepSize(), dt_s, f"symplectic_euler(dt={dt_s:g})", fixed_dt_s=dt_s)
 
 
-def fixed(solver, dt_s):
-    """Any diffrax solver at a fixed step dt_s [s]."""
-    return Scheme(solver, diffrax.ConstantStepSize(), dt_s, f"{type(solver).__name__.lower()}(dt={dt_s:g})", fixed_dt_s=dt_s)
-
-
 def adaptive(solver=None, rtol=1e-6, atol=1e-9, dtmax_s=2e-5):
     """An explicit diffrax solver (default Tsit5) with PID control capped at dtmax_s [s]."""
     solver = diffrax.Tsit5() if solver is None else solver
@@ -216,7 +211,10 @@ def simulate_batch(case, tracks, y0s, t0_s, t1_s, scheme=None, save=None):
     y0s = jnp.asarray(y0s, dtype=jnp.float64)
     if y0s.ndim != 2 or y0s.shape[1] != STATE_SIZE or y0s.shape[0] != tracks.heights_m.shape[0]:
         raise ValueError(f"simulate_batch: y0s has shape {y0s.shape}; expected ({tracks.heights_m.shape[0]}, {STATE_SIZE})")
-    ts, ys, result, _ = solve_batch_jit(case, tracks, y0s, t0_s, t1_s, scheme, save, scheme.max_steps(t1_s - t0_s))
+    t0, t1 = jnp.asarray(t0_s, dtype=jnp.float64), jnp.asarray(t1_s, dtype=jnp.float64)
+    n = scheme.max_steps(t1_s - t0_s)
+    n = n if isinstance(save, SaveSteps) else _bucket(n)
+    ts, ys, result, _ = solve_batch_jit(case, tracks, y0s, t0, t1, scheme, save, n)
     check_case = eqx.tree_at(lambda c: c.track, case, tracks)
     check(ts, ys, result, check_case, t1_s, what="batched simulation")
     return ts, ys
@@ -254,6 +252,11 @@ def check(ts, ys, result, case, t1_s, what="simulation"):
         raise SimulationError(f"{what}: the sled left the rail (|y| = {lift_off:.3f} m > {bound:.3f} m)")
 
 
+def _bucket(n):
+    """n rounded up to a power of two (max_steps is static; only SaveSteps buffers scale with it)."""
+    return 1 << max(int(n) - 1, 1).bit_length()
+
+
 def simulate(case, t0_s=0.0, t1_s=None, y0=None, scheme=None, save=None, adjoint=None, progress=False,
              max_steps=None):
     """Integrate `case` from t0_s to t1_s [s] (default: t_end_s) and return a checked Solution.
@@ -272,7 +275,11 @@ def simulate(case, t0_s=0.0, t1_s=None, y0=None, scheme=None, save=None, adjoint
     if y0.shape != (STATE_SIZE,):
         raise ValueError(f"simulate: y0 has shape {y0.shape}; expected ({STATE_SIZE},)")
     n = scheme.max_steps(t1_s - t0_s) if max_steps is None else int(max_steps)
-    ts, ys, result, nsteps = _solve_jit(case, y0, t0_s, t1_s, scheme, save, n, adjoint, progress)
+    if max_steps is None and not isinstance(save, SaveSteps):
+        n = _bucket(n)  # spans of similar length share one compiled solve
+    # times as arrays, so a new span reuses the compiled solve (max_steps stays static: it sizes buffers)
+    t0, t1 = jnp.asarray(t0_s, dtype=jnp.float64), jnp.asarray(t1_s, dtype=jnp.float64)
+    ts, ys, result, nsteps = _solve_jit(case, y0, t0, t1, scheme, save, n, adjoint, progress)
     check(ts, ys, result, case, t1_s)
     if isinstance(save, SaveSteps):
         k = int(nsteps) + 1

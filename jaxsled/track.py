@@ -15,6 +15,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import validate
+
 # US FRA track classes 1-6, vertical profile (A_v in cm^2 rad/m, Omega_c in rad/m, k = 0.25).
 FRA_AV_CM2 = {1: 1.2107, 2: 1.0181, 3: 0.6816, 4: 0.5376, 5: 0.2095, 6: 0.0339}
 FRA_OMEGA_C = 0.8245
@@ -192,33 +194,18 @@ def load_profile_csv(path, ds_m=None, detrend_profile=True):
     Positions must be finite and strictly increasing, heights finite. The grid spacing defaults to
     the median spacing of the file; resampling is linear, then interpolation is C1 Hermite.
     """
-    path = Path(path)
-    with path.open() as f:
-        header = [c.strip() for c in f.readline().strip().split(",")]
-    for col in ("position_m", "height_m"):
-        if col not in header:
-            raise ValueError(f"{path}: missing column {col!r}; found columns {header}, expected position_m, height_m")
-    data = np.genfromtxt(path, delimiter=",", names=True)
-    x, h = np.atleast_1d(data["position_m"]), np.atleast_1d(data["height_m"])
-    return profile_from_samples(x, h, ds_m=ds_m, detrend_profile=detrend_profile, source=str(path))
+    cols = validate.read_csv_columns(path, ("position_m", "height_m"))
+    return profile_from_samples(cols["position_m"], cols["height_m"], ds_m=ds_m, detrend_profile=detrend_profile,
+                                source=Path(path).name)
 
 
 def profile_from_samples(x_m, h_m, ds_m=None, detrend_profile=True, source="profile"):
     """TrackProfile from measured samples (positions x_m [m], heights h_m [m]); see `load_profile_csv`."""
-    x = np.asarray(x_m, dtype=float)
-    h = np.asarray(h_m, dtype=float)
-    if x.shape != h.shape or x.ndim != 1 or x.size < 4:
-        raise ValueError(f"{source}: expected at least 4 (position_m, height_m) pairs; got shapes {x.shape}, {h.shape}")
-    for name, arr in (("position_m", x), ("height_m", h)):
-        bad = np.flatnonzero(~np.isfinite(arr))
-        if bad.size:
-            raise ValueError(f"{source}: {name} is not finite at row {bad[0]} (value {arr[bad[0]]}); expected finite numbers")
+    h = validate.finite_array(f"{source}: height_m", h_m, min_size=4)
+    x = validate.increasing(f"{source}: position_m", x_m)
+    if x.shape != h.shape:
+        raise ValueError(f"{source}: {x.size} positions for {h.size} heights; expected equal lengths")
     steps = np.diff(x)
-    if np.any(steps <= 0):
-        i = int(np.flatnonzero(steps <= 0)[0])
-        raise ValueError(
-            f"{source}: position_m must be strictly increasing; row {i + 1} has {x[i + 1]} after {x[i]}"
-        )
     if detrend_profile:
         h = detrend(x, h)
     ds = float(np.median(steps)) if ds_m is None else float(ds_m)

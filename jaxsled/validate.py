@@ -5,6 +5,8 @@ Each raises ValueError naming the field, the offending value and what was expect
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 
@@ -43,3 +45,15 @@ def positive(name, values, allow_zero=False):
         rel = ">= 0" if allow_zero else "> 0"
         raise ValueError(f"{name}: value {flat[bad[0]]} at index {bad[0]}; expected {rel}")
     return arr
+
+
+def read_csv_columns(path, columns):
+    """{column: 1-D float array} from a CSV file with a header row; a missing column is an error."""
+    path = Path(path)
+    with path.open() as f:
+        header = [c.strip() for c in f.readline().strip().split(",")]
+    missing = [c for c in columns if c not in header]
+    if missing:
+        raise ValueError(f"{path.name}: missing column(s) {missing}; found {header}, expected {list(columns)}")
+    data = np.genfromtxt(path, delimiter=",", names=True, comments="#")
+    return {c: np.atleast_1d(data[c]) for c in columns}

@@ -40,13 +40,13 @@ def test_length_mismatch():
 
 
 def test_nan_in_profile_and_unsorted_positions(tmp_path):
-    with pytest.raises(ValueError, match=r"height_m is not finite at row 2"):
+    with pytest.raises(ValueError, match=r"profile: height_m: value nan at index 2 is not finite"):
         track.profile_from_samples([0, 1, 2, 3], [0, 0, np.nan, 0])
-    with pytest.raises(ValueError, match=r"position_m must be strictly increasing; row 2 has 1.0 after 2.0"):
+    with pytest.raises(ValueError, match=r"profile: position_m: expected strictly increasing values; got 1.0 after 2.0 \(index 2\)"):
         track.profile_from_samples([0, 2, 1, 3], [0, 0, 0, 0])
     p = tmp_path / "bad.csv"
     p.write_text("x,height_m\n0,0\n1,0\n")
-    with pytest.raises(ValueError, match=r"missing column 'position_m'"):
+    with pytest.raises(ValueError, match=r"bad.csv: missing column\(s\) \['position_m'\]"):
         track.load_profile_csv(p)
 
 

@@ -119,16 +119,15 @@ def _friction_from(spec):
     raise ValueError(f"friction.law = {law!r}; expected 'constant' or 'pv'")
 
 
-def load_loads(folder):
+def load_loads(folder, sound_speed_m_s=340.3):
     """Loads from thrust.csv, mass.csv and aero.csv in a case folder."""
     folder = Path(folder)
     thrust = validate.read_csv_columns(folder / "thrust.csv", ("t_s", "thrust_N"))
     mass = validate.read_csv_columns(folder / "mass.csv", ("t_s", "mass_kg", "pitch_inertia_kg_m2"))
     aero = validate.read_csv_columns(folder / "aero.csv", ("mach", "lift_N", "drag_N", "pitch_moment_N_m"))
-    spec = json.loads((folder / "case.json").read_text())
     return Loads.from_tables(thrust["t_s"], thrust["thrust_N"], mass["t_s"], mass["mass_kg"],
                              mass["pitch_inertia_kg_m2"], aero["mach"], aero["lift_N"], aero["drag_N"],
-                             aero["pitch_moment_N_m"], spec.get("sound_speed_m_s", 340.3))
+                             aero["pitch_moment_N_m"], sound_speed_m_s)
 
 
 def load_case(name_or_folder="dang2022", seed=None, track=None):
@@ -138,6 +137,12 @@ def load_case(name_or_folder="dang2022", seed=None, track=None):
     if not (folder / "case.json").is_file():
         raise FileNotFoundError(f"case folder {folder}: no case.json; expected a built-in name {builtin_cases()} or a folder")
     spec = json.loads((folder / "case.json").read_text())
+    for key, sub in (("slippers", ("xi_m", "eta_m", "gap_m", "stiffness_N_per_m_e", "exponent", "damping_N_s_per_m",
+                                   "dmax_m", "area_m2")), ("track", ("length_m", "ds_m")), ("friction", ()),
+                     ("t_end_s", ())):
+        if key not in spec or any(k not in spec[key] for k in sub):
+            missing = [key] if key not in spec else [f"{key}.{k}" for k in sub if k not in spec[key]]
+            raise ValueError(f"{folder / 'case.json'}: missing {missing}; see jaxsled/data/dang2022/case.json")
     sl = spec["slippers"]
     slippers = Slippers.from_arrays(sl["xi_m"], sl["eta_m"], sl["gap_m"], sl["stiffness_N_per_m_e"],
                                     sl["exponent"], sl["damping_N_s_per_m"], sl["dmax_m"], sl["area_m2"])
@@ -147,7 +152,8 @@ def load_case(name_or_folder="dang2022", seed=None, track=None):
         s = tr.get("seed", 0) if seed is None else seed
         batched = synthesize(spectrum, tr["length_m"], tr["ds_m"], [s], x0_m=tr.get("x0_m", 0.0))
         track = jax.tree.map(lambda a: a[0], batched)
-    return Case(slippers=slippers, loads=load_loads(folder), track=track, friction=_friction_from(spec["friction"]),
+    loads = load_loads(folder, spec.get("sound_speed_m_s", 340.3))
+    return Case(slippers=slippers, loads=loads, track=track, friction=_friction_from(spec["friction"]),
                 friction_v_reg_m_s=float(spec.get("friction_v_reg_m_s", 0.01)), t_end_s=float(spec["t_end_s"]),
                 spectrum=spectrum)
 

@@ -86,3 +86,18 @@ def test_divergence_is_an_error():
     case = make_case(K=1e14, c=0.0)
     with pytest.raises(jaxsled.SimulationError, match=r"non-finite|left the rail"):
         jaxsled.simulate(case, 0.0, 0.05, y0=[0, 0, 1e-3, -5.0, 0, 0, 0], scheme=solve.rk4(1e-4))
+
+
+def test_case_folder_missing_key(tmp_path):
+    import json
+    import shutil
+
+    from jaxsled.case import DATA_DIR
+
+    folder = tmp_path / "mine"
+    shutil.copytree(DATA_DIR / "dang2022", folder)
+    spec = json.loads((folder / "case.json").read_text())
+    del spec["slippers"]["gap_m"]
+    (folder / "case.json").write_text(json.dumps(spec))
+    with pytest.raises(ValueError, match=r"missing \['slippers.gap_m'\]"):
+        jaxsled.load_case(folder)

@@ -19,7 +19,7 @@ OUT = Path(__file__).resolve().parents[1] / "jaxsled" / "data" / "dang2022"
 
 T1_S, T2_S, T_TOTAL_S = 2.379, 6.166, 9.475  # paper, Section III.A.2
 MASS0_KG, PROPELLANT_FRACTION = 894.0, 0.428  # paper, Section III.A.1
-INERTIA0_KG_M2, INERTIA_END_KG_M2 = 1100.0, 800.0  # reconstructed (see provenance.md)
+INERTIA0_KG_M2, INERTIA_END_KG_M2 = 2000.0, 1455.0  # reconstructed (see provenance.md)
 SOUND_SPEED_M_S, RHO_KG_M3 = 340.3, 1.225  # ISA sea level
 # Oscillation of the thrust (the paper notes thrust oscillation in Fig. 6): relative amplitude, frequency.
 OSC_AMPLITUDE, OSC_HZ = 0.04, 11.0

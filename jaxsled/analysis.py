@@ -100,6 +100,10 @@ def summarise(solution, case, speed_half_width_m_s=25.0):
     contact = np.abs(fn) > CONTACT_THRESHOLD_N
     pos, neg = contact_onsets(fn)
     rms1700 = rms_by_speed(ts, ys, [1700.0], speed_half_width_m_s)[0]
+    fit_v = np.arange(800.0, 1701.0, 100.0)
+    fit_r = rms_by_speed(ts, ys, fit_v, speed_half_width_m_s)
+    ok = np.isfinite(fit_r)
+    rms1700_fit = float(np.polyval(np.polyfit(fit_v[ok], fit_r[ok], 1), 1700.0)) if ok.sum() >= 3 else float("nan")
     return dict(
         total_time_s=float(ts[i_vmax]),
         max_displacement_m=float(np.max(ys[:, X])),
@@ -110,6 +114,7 @@ def summarise(solution, case, speed_half_width_m_s=25.0):
         contact_onsets_positive=pos,
         contact_onsets_negative=neg,
         rms_ay_front_g_at_1700=float(rms1700),
+        rms_ay_front_g_at_1700_linear_fit=rms1700_fit,
         max_abs_ay_front_g=float(np.max(np.abs(out["ay_front_m_s2"])) / G_M_S2),
         max_abs_pitch_deg=float(np.degrees(np.max(np.abs(ys[:, TH])))),
         steps=int(ts.size - 1),
@@ -124,7 +129,8 @@ PAPER_TARGETS = {
     "max_abs_normal_force_front_N": (2.4e5, "of order 2.4e5 N"),
     "rms_nonzero_pressure_mach5_MPa": (11.954, "of order 12 MPa"),
     "contact_sign_ratio": (1.036, "near 1"),
-    "rms_ay_front_g_at_1700": (65.3, "within 15 %"),
+    "rms_ay_front_g_at_1700": (65.3, "within 15 % (one +-25 m/s window)"),
+    "rms_ay_front_g_at_1700_linear_fit": (65.3, "within 15 % (line through 800-1700 m/s windows)"),
     "max_abs_pitch_deg": (0.04, "below 0.04 deg"),
 }
 

@@ -156,3 +156,21 @@ def comparison_markdown(summary, targets=PAPER_TARGETS, title="Computation witho
 def rms_from_saved(ts, ys):
     """Traceable RMS front a_y [m/s^2] between the first and last saved times, from I_ay2 (for AD)."""
     return jnp.sqrt((ys[-1, AY2] - ys[0, AY2]) / (ts[-1] - ts[0]))
+
+
+def pitch_amplitude_trend(ts, pitch_rad, window_s=0.5):
+    """RMS pitch [deg] in consecutive windows and the slope of a line through them [deg/s].
+
+    A positive slope means the pitch amplitude grows with time (the paper's Fig. 22 with wear)."""
+    ts, th = np.asarray(ts), np.degrees(np.asarray(pitch_rad))
+    w = step_weights(ts)
+    edges = np.arange(ts[0], ts[-1] + 1e-12, window_s)
+    centres, rms = [], []
+    for a, b in zip(edges[:-1], edges[1:]):
+        m = (ts >= a) & (ts < b)
+        if np.sum(w[m]) > 0:
+            centres.append(0.5 * (a + b))
+            rms.append(np.sqrt(np.sum(w[m] * th[m] ** 2) / np.sum(w[m])))
+    centres, rms = np.array(centres), np.array(rms)
+    slope = float(np.polyfit(centres, rms, 1)[0]) if centres.size >= 2 else float("nan")
+    return centres, rms, slope

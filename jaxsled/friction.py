@@ -44,3 +44,63 @@ class PVFriction(AbstractFriction):
 def friction_force(normal_N, slide_speed_m_s, mu, v_reg_m_s):
     """Tangential force [N] of Eq. 8, mu |F_n|, opposing sliding; sign regularised as tanh(v / v_reg)."""
     return -mu * jnp.abs(normal_N) * jnp.tanh(slide_speed_m_s / v_reg_m_s)
+
+
+def fit_pv_friction(pv_MPa_m_s, mu, iterations=200):
+    """Least-squares fit of Eq. 18's form to (PV [MPa m/s], mu) samples; returns (PVFriction, report).
+
+    Samples must be finite, PV >= 0 and 0 < mu < 2, at least 5 of them (4 parameters). The fit is a
+    grid search over the two decay rates with the amplitudes solved linearly (variable projection),
+    then Levenberg-Marquardt on all four; the slower decay is reported as b2. The report gives the
+    residuals (RMS and max, in mu) and the fitted parameters.
+    """
+    import numpy as np
+
+    from . import validate
+
+    x = validate.finite_array("pv_MPa_m_s", pv_MPa_m_s, min_size=5)
+    y = validate.finite_array("mu", mu, min_size=5)
+    if x.shape != y.shape:
+        raise ValueError(f"mu: {y.size} samples for {x.size} PV values; expected equal lengths")
+    validate.positive("pv_MPa_m_s", x, allow_zero=True)
+    bad = np.flatnonzero((y <= 0) | (y >= 2))
+    if bad.size:
+        raise ValueError(f"mu: value {y[bad[0]]} at index {bad[0]}; expected 0 < mu < 2")
+    scale = max(float(x.max()), 1e-12)
+    xs = x / scale
+
+    def model(p):
+        a1, lb1, a2, lb2 = p
+        e1, e2 = np.exp(-np.exp(lb1) * xs), np.exp(-np.exp(lb2) * xs)
+        return a1 * e1 + a2 * e2, np.stack([e1, -a1 * np.exp(lb1) * xs * e1, e2, -a2 * np.exp(lb2) * xs * e2], 1)
+
+    best = None
+    grid = np.linspace(np.log(1e-3), np.log(50.0), 40)
+    for i, lb1 in enumerate(grid):
+        for lb2 in grid[:i]:
+            basis = np.stack([np.exp(-np.exp(lb1) * xs), np.exp(-np.exp(lb2) * xs)], 1)
+            amp, *_ = np.linalg.lstsq(basis, y, rcond=None)
+            cost = np.sum((basis @ amp - y) ** 2)
+            if best is None or cost < best[0]:
+                best = (cost, np.array([amp[0], lb1, amp[1], lb2]))
+    p, lam = best[1], 1e-3
+    r, jac = model(p)
+    cost = np.sum((r - y) ** 2)
+    for _ in range(iterations):
+        jtj, g = jac.T @ jac, jac.T @ (r - y)
+        step = np.linalg.solve(jtj + lam * np.diag(np.diag(jtj) + 1e-30), -g)
+        r_new, jac_new = model(p + step)
+        cost_new = np.sum((r_new - y) ** 2)
+        if cost_new < cost:
+            p, r, jac, cost, lam = p + step, r_new, jac_new, cost_new, lam / 3
+            if np.max(np.abs(step)) < 1e-12:
+                break
+        else:
+            lam *= 4
+    a1, b1, a2, b2 = p[0], np.exp(p[1]) / scale, p[2], np.exp(p[3]) / scale
+    if b1 < b2:
+        a1, b1, a2, b2 = a2, b2, a1, b1
+    resid = r - y
+    report = dict(a1=float(a1), b1=float(b1), a2=float(a2), b2=float(b2), samples=int(x.size),
+                  rms_residual=float(np.sqrt(np.mean(resid**2))), max_abs_residual=float(np.max(np.abs(resid))))
+    return PVFriction(float(a1), float(b1), float(a2), float(b2)), report

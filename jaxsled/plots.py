@@ -79,12 +79,16 @@ def fig23(ts, ay_m_s2):
     return fig
 
 
-def fig24(v_centres, rms_g, paper_point=(1700.0, 65.3), label="jaxsled"):
-    """Fig. 24: RMS front-slipper a_y [g] against sliding velocity, with the paper's value at 1700 m/s."""
+def fig24(v_centres, rms_g, paper_point=(1700.0, 65.3), label="jaxsled", runs=()):
+    """Fig. 24: RMS front-slipper a_y [g] against sliding velocity, with the paper's value(s) at 1700 m/s.
+
+    runs: further (rms_g, label) curves on the same v_centres; paper_point: (v, g) or a list of them."""
     fig, ax = plt.subplots(figsize=(6, 4))
-    ax.plot(v_centres, rms_g, "o-", label=label)
-    if paper_point:
-        ax.plot(*paper_point, "k*", ms=12, label=f"paper: {paper_point[1]} g at {paper_point[0]:.0f} m/s")
+    for r, lab in ((rms_g, label), *runs):
+        ax.plot(v_centres, r, "o-", label=lab)
+    points = [paper_point] if paper_point and np.isscalar(paper_point[0]) else (paper_point or [])
+    for mark, pt in zip("*sD", points):
+        ax.plot(*pt, "k" + mark, ms=10, label=f"paper: {pt[1]} g at {pt[0]:.0f} m/s")
     ax.set(xlabel="sliding velocity [m/s]", ylabel="RMS a_y front [g]")
     ax.legend()
     fig.tight_layout()
@@ -105,5 +109,73 @@ def fig26(ts, ay_m_s2, fmax_hz=2000.0, fs_hz=10_000.0):
     ax.set_ylim(0, fmax_hz)
     ax.set(xlabel="time [s]", ylabel="frequency [Hz]", title="front a_y PSD [dB re 1 g^2/Hz]")
     fig.colorbar(im, ax=ax)
+    fig.tight_layout()
+    return fig
+
+
+def _mach_axis(ax, sound_speed_m_s):
+    top = ax.secondary_xaxis("top", functions=(lambda v: v / sound_speed_m_s, lambda m: m * sound_speed_m_s))
+    top.set_xlabel("Mach")
+
+
+def fig14d(v_windows, p_windows_MPa, v_points, p_trend_MPa, sound_speed_m_s=340.3):
+    """Fig. 14d: RMS non-zero front pressure [MPa] in speed windows and its trend at the wear speeds."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(v_windows, p_windows_MPa, "o", label="+-25 m/s windows (pass 1)")
+    ax.plot(v_points, p_trend_MPa, "s-", label="power-law trend at the wear speeds")
+    ax.set(xlabel="sliding velocity [m/s]", ylabel="RMS non-zero pressure [MPa]")
+    _mach_axis(ax, sound_speed_m_s)
+    ax.legend()
+    fig.tight_layout()
+    return fig
+
+
+def fig15(pv_samples, mu_samples, friction, paper=None):
+    """Fig. 15: kinetic friction coefficient against PV [MPa m/s]: samples and the fitted Eq. 18 form."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    pv = np.linspace(0.0, max(float(np.max(pv_samples)) * 1.1, 1.0), 400)
+    ax.plot(pv_samples, mu_samples, "o", label="samples")
+    ax.plot(pv, np.asarray(friction.mu(pv, 1.0)), "-", label="fit")
+    if paper is not None:
+        ax.plot(pv, np.asarray(paper.mu(pv, 1.0)), "k:", label="paper, Eq. 18")
+    ax.set(xlabel="PV [MPa m/s]", ylabel="kinetic friction coefficient")
+    ax.legend()
+    fig.tight_layout()
+    return fig
+
+
+def fig17(speeds_m_s, rates_m_per_m, sound_speed_m_s=340.3):
+    """Fig. 17: slipper wear rate [um per m of sliding] against sliding velocity."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(speeds_m_s, np.asarray(rates_m_per_m) * 1e6, "o-")
+    ax.set(xlabel="sliding velocity [m/s]", ylabel="wear rate [um/m]")
+    _mach_axis(ax, sound_speed_m_s)
+    fig.tight_layout()
+    return fig
+
+
+def fig18_19(s_m, rate_m_per_m, height_m, paper_point=(6916.0, 0.9875)):
+    """Figs. 18 and 19: wear rate [um/m] and wear height [mm] against sliding displacement."""
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    ax[0].plot(s_m, np.asarray(rate_m_per_m) * 1e6)
+    ax[0].set(xlabel="sliding displacement [m]", ylabel="wear rate [um/m]", title="Fig. 18")
+    ax[1].plot(s_m, np.asarray(height_m) * 1e3, label="jaxsled")
+    if paper_point:
+        ax[1].plot(*paper_point, "k*", ms=10, label=f"paper: {paper_point[1]} mm at {paper_point[0]:.0f} m")
+    ax[1].set(xlabel="sliding displacement [m]", ylabel="wear height [mm]", title="Fig. 19")
+    ax[1].legend()
+    fig.tight_layout()
+    return fig
+
+
+def fig20(s_m, rail_m, height_m, gap0_m):
+    """Fig. 20: rail profile with the wear superimposed (r - h) and the worn gap g0 + h along the track."""
+    fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    ax[0].plot(s_m, np.asarray(rail_m) * 1e3, lw=0.5, label="rail profile r(s)")
+    ax[0].plot(s_m, (np.asarray(rail_m) - np.asarray(height_m)) * 1e3, lw=0.5, label="with wear, r(s) - h(s)")
+    ax[0].set(ylabel="height [mm]")
+    ax[0].legend()
+    ax[1].plot(s_m, (gap0_m + np.asarray(height_m)) * 1e3)
+    ax[1].set(xlabel="sliding displacement [m]", ylabel="worn gap g0 + h(s) [mm]")
     fig.tight_layout()
     return fig

@@ -1,3 +1,4 @@
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -78,3 +79,15 @@ def test_paper_case_short_run_is_sane(paper_case):
     ys = np.asarray(sol.ys)
     assert ys[-1, 1] > 0  # thrust moves it forward
     assert np.all(np.abs(ys[:, 4]) < 1e-2)
+
+
+def test_worn_gap_is_g0_plus_h():
+    from jaxsled.case import WearProfile
+
+    s = np.linspace(-50.0, 150.0, 201)
+    h = 1e-6 * (s - s[0])  # 0 to 0.2 mm
+    case = eqx.tree_at(lambda c: c.wear, make_case(gap_m=1.9e-3), WearProfile.from_table(s, h))
+    state = jnp.array([37.3, 100.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    out = dynamics.outputs(0.0, state, case)
+    xj = np.asarray(out["track_x_m"])
+    assert np.allclose(np.asarray(out["gap_m"]), 1.9e-3 + 1e-6 * (xj + 50.0), rtol=1e-12)

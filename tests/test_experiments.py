@@ -38,3 +38,21 @@ def test_notebook_runs(tmp_path):
         os.environ.pop("JAXSLED_NB_T_END")
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
     assert not [o for o in outputs if o.get("output_type") == "error"]
+
+
+def test_friction_wear_quick(tmp_path):
+    from experiments import friction_wear
+
+    friction_wear.main(["--quick", "--out", str(tmp_path)])
+    written = json.loads((tmp_path / "summary.json").read_text())
+    for key in ("wear_height_at_max_displacement_mm", "wear_linearity_r2", "pass1_max_displacement_m",
+                "pass2_max_displacement_m", "pass1_max_velocity_m_s", "pass2_max_velocity_m_s",
+                "pass1_rms_ay_front_g_at_1700", "pass2_rms_ay_front_g_at_1700", "rms_ratio_at_1700",
+                "rms_ratio_mach5_ensemble", "wall_s"):
+        assert key in written
+    assert 0.0 <= written["wear_height_at_max_displacement_mm"] < 0.01  # 1.2 s: about 100 m of sliding
+    assert written["pass2_max_velocity_m_s"] < written["pass1_max_velocity_m_s"]  # mu(PV) > 0.2 at low PV
+    for name in ("fig14d_pressure_vs_velocity.png", "fig15_mu_pv.png", "fig17_wear_rate_vs_velocity.png",
+                 "fig18_19_wear_vs_displacement.png", "fig20_worn_gap.png", "fig22_pitch.png",
+                 "fig23_ay_with.png", "fig24_rms_vs_velocity.png", "comparison.md"):
+        assert (tmp_path / name).stat().st_size > 0

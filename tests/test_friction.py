@@ -22,3 +22,28 @@ def test_friction_opposes_sliding():
     assert friction_force(-1e4, 100.0, 0.2, 0.01) == pytest.approx(-2e3)
     assert friction_force(1e4, -5.0, 0.2, 0.01) == pytest.approx(2e3)
     assert float(ConstantFriction(0.2).mu(jnp.ones(3), 1.0)[1]) == 0.2
+
+
+def test_pv_fit_recovers_known_parameters():
+    from jaxsled.friction import fit_pv_friction
+
+    truth = PVFriction(0.15, 5e-4, 0.25, 2e-5)
+    pv = np.geomspace(100.0, 3e4, 10)
+    law, report = fit_pv_friction(pv, np.asarray(truth.mu(pv, 1.0)))
+    for name in ("a1", "b1", "a2", "b2"):
+        assert getattr(law, name) == pytest.approx(getattr(truth, name), rel=1e-6)
+    assert report["rms_residual"] < 1e-10 and report["samples"] == 10
+
+
+@pytest.mark.parametrize("pv, mu, match", [
+    ([1.0, 2.0, np.nan, 4.0, 5.0], [0.3] * 5, "pv_MPa_m_s: value nan"),
+    ([1.0, -2.0, 3.0, 4.0, 5.0], [0.3] * 5, "pv_MPa_m_s: value -2.0"),
+    ([1.0, 2.0, 3.0, 4.0], [0.3] * 4, "at least 5"),
+    ([1.0, 2.0, 3.0, 4.0, 5.0], [0.3, 0.3, -0.1, 0.3, 0.3], "mu: value -0.1"),
+    ([1.0, 2.0, 3.0, 4.0, 5.0], [0.3] * 6, "6 samples for 5"),
+])
+def test_pv_fit_rejects_bad_samples(pv, mu, match):
+    from jaxsled.friction import fit_pv_friction
+
+    with pytest.raises(ValueError, match=match):
+        fit_pv_friction(pv, mu)

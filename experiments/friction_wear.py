@@ -1,0 +1,204 @@
+"""The two-pass friction-and-wear computation of Dang et al. (2022), Fig. 10, on the built-in case.
+
+Pass 1 (mu = 0.2, no wear) gives s(t), v(t), F_n(t); from them the RMS non-zero pressure against
+velocity (Fig. 14d), mu(PV) samples and their fit (Fig. 15), wear rates at ten speeds (Fig. 17),
+w(s) (Fig. 18), h(s) (Fig. 19) and the worn gap (Fig. 20). Pass 2 runs with mu(PV) and the worn
+gap. Both passes side by side: Table 2, pitch (Fig. 22), a_y (Fig. 23), RMS a_y against velocity
+(Fig. 24), plus an ensemble of Mach-5 windows (--tracks seeds, same seeds in both) for the ratio
+of the RMS with and without wear. Writes figures, summary.json and comparison.md to --out.
+
+    python -m experiments.friction_wear [--out DIR] [--seed N] [--quick] [--tracks N] [--mu-samples CSV]
+
+--mu-samples: a CSV with columns pv_MPa_m_s, mu to fit instead of Eq. 18 at pass 1's PV points.
+--quick: the first 1.2 s of both passes and 4 window tracks (a smoke test, under a minute).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+from jaxsled import runtime
+
+PAPER = {  # computation with friction and wear (Table 2, Sec. V) and the wear results (Sec. V.A)
+    "wear_height_at_max_displacement_mm": (0.9875, "within 10 %"),
+    "wear_linearity_r2": (0.98, "at least 0.98 (almost linear in s)"),
+    "pass2_max_displacement_m": (6821.0, "within 2 %"),
+    "pass2_max_velocity_m_s": (1748.0, "within 2 %"),
+    "pass2_rms_ay_front_g_at_1700_linear_fit": (78.4, "with wear (paper's pass-2 value)"),
+    "rms_ratio_at_1700_linear_fit": (78.4 / 65.3, "1.20 +- 0.07 (whole runs, line through 800-1700 m/s)"),
+    "rms_ratio_mach5_ensemble": (78.4 / 65.3, "1.20 +- 0.07 (Mach-5 windows, same seeds)"),
+}
+
+
+def _met(key, ours, paper):
+    if ours is None or (isinstance(ours, float) and not math.isfinite(ours)):
+        return False
+    if key.startswith("rms_ratio"):
+        return abs(ours - paper) <= 0.07
+    if key == "wear_linearity_r2":
+        return ours >= paper
+    if key.startswith("pass2_rms"):
+        return abs(ours - paper) / paper <= 0.15
+    tol = 0.10 if key.startswith("wear_height") else 0.02
+    return abs(ours - paper) / paper <= tol
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", type=Path, default=Path("out/friction_wear"), help="output folder (default %(default)s)")
+    p.add_argument("--seed", type=int, default=None, help="track seed of the whole runs (default: the case file's)")
+    p.add_argument("--quick", action="store_true", help="first 1.2 s only and 4 window tracks: a smoke test")
+    p.add_argument("--tracks", type=int, default=32, help="window seeds for the ensemble ratio (default %(default)s)")
+    p.add_argument("--mu-samples", type=Path, default=None, help="CSV (pv_MPa_m_s, mu) of friction samples to fit")
+    a = p.parse_args(argv)
+    if a.tracks < 2:
+        p.error(f"--tracks {a.tracks}: expected at least 2 (a standard error needs two samples)")
+    if not runtime.backend_started():
+        runtime.pin(1)
+
+    import equinox as eqx
+    import numpy as np
+
+    import jaxsled
+    from jaxsled import analysis, montecarlo, plots, validate, wear, workflow
+    from jaxsled.case import DATA_DIR, WearProfile
+    from jaxsled.dynamics import TH, VX, X
+    from jaxsled.friction import PVFriction
+
+    a.out.mkdir(parents=True, exist_ok=True)
+    wall0 = time.perf_counter()
+    log = lambda msg: print(msg, flush=True)  # noqa: E731
+    case = jaxsled.load_case("dang2022", seed=a.seed)
+    surrogate = wear.load_surrogate(DATA_DIR / "dang2022" / "wear.json")
+    samples = None
+    if a.mu_samples is not None:
+        cols = validate.read_csv_columns(a.mu_samples, ("pv_MPa_m_s", "mu"))
+        samples = (cols["pv_MPa_m_s"], cols["mu"])
+    t1 = 1.2 if a.quick else case.t_end_s
+    n_tracks = 4 if a.quick else a.tracks
+    res = workflow.run_two_pass(case, surrogate, mu_samples=samples, t1_s=t1, progress=True,
+                                log=lambda m: log(f"[friction_wear] {m[11:]}"))
+    s1, o1 = analysis.summarise(res.pass1, res.case1)
+    s2, o2 = analysis.summarise(res.pass2, res.case2)
+    wr, inp = res.wear, res.inputs
+    ts1, ys1 = np.asarray(res.pass1.ts), np.asarray(res.pass1.ys)
+    ts2, ys2 = np.asarray(res.pass2.ts), np.asarray(res.pass2.ys)
+
+    # Mach-5 windows with and without wear, same seeds: the worn gap is h at the window's place in pass 1
+    log(f"[friction_wear] Mach-5 windows, {n_tracks} seeds, without and with wear")
+    window = montecarlo.Window()
+    seeds = np.arange(1000, 1000 + n_tracks)
+    reached = ys1[:, VX].max() >= window.vx_m_s
+    s_window = float(np.interp(window.vx_m_s, ys1[:, VX], ys1[:, X])) if reached else float(wr.s_grid_m[-1])
+    shifted = WearProfile.from_table(wr.s_grid_m - s_window, wr.height_m)
+    win1 = montecarlo.window_rms_g(res.case1, window, seeds)
+    win2 = montecarlo.window_rms_g(eqx.tree_at(lambda c: c.wear, res.case2, shifted), window, seeds)
+    ratio = win2 / win1
+    m1, se1 = montecarlo.mean_and_se(win1)
+    m2, se2 = montecarlo.mean_and_se(win2)
+    # ratio of means, with a delta-method standard error from the paired samples
+    r_mean = m2 / m1
+    r_se = float(np.std(win2 / m1 - r_mean * win1 / m1, ddof=1) / np.sqrt(n_tracks))
+
+    centres1, pitch1, slope1 = analysis.pitch_amplitude_trend(ts1, ys1[:, TH])
+    centres2, pitch2, slope2 = analysis.pitch_amplitude_trend(ts2, ys2[:, TH])
+    v_centres = np.arange(100.0, 1800.0, 100.0)
+    rms1 = analysis.rms_by_speed(ts1, ys1, v_centres, 25.0)
+    rms2 = analysis.rms_by_speed(ts2, ys2, v_centres, 25.0)
+    rates = wr.rates_m_per_m
+    machs = wr.speeds_m_s / case.loads.sound_speed_m_s
+    i2, i25 = int(np.argmin(np.abs(machs - 2.0))), int(np.argmin(np.abs(machs - 2.5)))
+    keys = ("total_time_s", "max_displacement_m", "max_velocity_m_s", "rms_ay_front_g_at_1700",
+            "rms_ay_front_g_at_1700_linear_fit", "max_abs_ay_front_g", "max_abs_pitch_deg",
+            "rms_nonzero_pressure_mach5_MPa", "max_abs_normal_force_front_N")
+    summary = dict(
+        wear_height_at_max_displacement_mm=float(wr.height_m[-1] * 1e3),
+        max_displacement_pass1_m=float(wr.s_grid_m[-1]),
+        wear_linearity_r2=wear.linearity_r2(wr.s_grid_m, wr.height_m),
+        wear_speeds_m_s=wr.speeds_m_s.tolist(),
+        wear_rates_um_per_m=(rates * 1e6).tolist(),
+        wear_rate_rising_mach_0p5_to_2=bool(np.all(np.diff(rates[: i2 + 1]) >= 0) and rates[i2] > rates[0]),
+        wear_rate_dip_mach_2_to_2p5=bool(rates[i25] < rates[i2]),
+        wear_rate_rising_mach_2p5_to_5=bool(np.all(np.diff(rates[i25:]) >= 0) and rates[-1] > rates[i25]),
+        plastic_wave_speed_m_s=float(surrogate.plastic_wave_speed_m_s()),
+        pass1_inputs={k: np.asarray(v).tolist() for k, v in inp.items()},
+        friction_fit=res.friction_fit,
+        pass1={k: s1[k] for k in keys}, pass2={k: s2[k] for k in keys},
+        pitch_rms_slope_deg_per_s={"pass1": slope1, "pass2": slope2},
+        pitch_amplitude_grows_with_wear=bool(slope2 > 0 and slope2 > slope1),
+        rms_ratio_at_1700=s2["rms_ay_front_g_at_1700"] / s1["rms_ay_front_g_at_1700"],
+        rms_ratio_at_1700_linear_fit=s2["rms_ay_front_g_at_1700_linear_fit"] / s1["rms_ay_front_g_at_1700_linear_fit"],
+        mach5_windows=dict(seeds=seeds.tolist(), window_position_m=s_window,
+                           worn_gap_mm=float((case.slippers.gap_m[0] + np.interp(s_window, wr.s_grid_m, wr.height_m)) * 1e3),
+                           rms_g_without=win1.tolist(), rms_g_with=win2.tolist(), mean_without_g=m1, se_without_g=se1,
+                           mean_with_g=m2, se_with_g=se2, per_seed_ratio_mean=float(ratio.mean())),
+        rms_ratio_mach5_ensemble=r_mean, rms_ratio_mach5_ensemble_se=r_se,
+        pass2_max_displacement_m=s2["max_displacement_m"], pass2_max_velocity_m_s=s2["max_velocity_m_s"],
+        pass2_rms_ay_front_g_at_1700_linear_fit=s2["rms_ay_front_g_at_1700_linear_fit"],
+        wall_s_parts=res.wall_s, t_end_s=t1, quick=a.quick, seed=a.seed, scheme=res.pass1.scheme,
+    )
+    for k in ("max_displacement_m", "max_velocity_m_s", "rms_ay_front_g_at_1700"):  # the issue's per-pass keys
+        summary[f"pass1_{k}"], summary[f"pass2_{k}"] = s1[k], s2[k]
+
+    log("[friction_wear] writing figures")
+    ay1, ay2 = o1["ay_front_m_s2"], o2["ay_front_m_s2"]
+    rail = np.asarray(case.track.height(wr.s_grid_m))
+    figs = {
+        "fig14d_pressure_vs_velocity.png": plots.fig14d(inp["trend_speeds_m_s"], inp["trend_window_pressure_MPa"],
+                                                         inp["speeds_m_s"], inp["rms_nonzero_pressure_MPa"]),
+        "fig15_mu_pv.png": plots.fig15(*res.mu_samples, res.case2.friction, PVFriction()),
+        "fig17_wear_rate_vs_velocity.png": plots.fig17(wr.speeds_m_s, rates),
+        "fig18_19_wear_vs_displacement.png": plots.fig18_19(wr.s_grid_m, wr.rate_of_s_m_per_m, wr.height_m),
+        "fig20_worn_gap.png": plots.fig20(wr.s_grid_m, rail, wr.height_m, float(case.slippers.gap_m[0])),
+        "fig22_pitch.png": plots.fig22([(ts1, ys1[:, TH], "without friction and wear"),
+                                        (ts2, ys2[:, TH], "with friction and wear")]),
+        "fig23_ay_without.png": plots.fig23(ts1, ay1),
+        "fig23_ay_with.png": plots.fig23(ts2, ay2),
+        "fig24_rms_vs_velocity.png": plots.fig24(v_centres, rms1, paper_point=[(1700.0, 65.3), (1700.0, 78.4)],
+                                                 label="without friction and wear",
+                                                 runs=[(rms2, "with friction and wear")]),
+    }
+    for name, fig in figs.items():
+        fig.savefig(a.out / name, dpi=110)
+    summary["wall_s"] = time.perf_counter() - wall0
+    summary = json.loads(json.dumps(summary, default=float).replace("NaN", "null"))
+    (a.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+
+    lines = ["# jaxsled vs Dang et al. (2022): friction and wear", "",
+             "| quantity | jaxsled | paper | relative difference | criterion | met |", "|---|---|---|---|---|---|"]
+    for k, (paper, crit) in PAPER.items():
+        ours = summary.get(k)
+        rel = "" if ours is None else f"{(ours - paper) / paper:+.1%}"
+        val = "n/a" if ours is None else f"{ours:.5g}"
+        if k == "rms_ratio_mach5_ensemble" and ours is not None:
+            val += f" +- {summary['rms_ratio_mach5_ensemble_se']:.3f}"
+        lines.append(f"| `{k}` | {val} | {paper:.5g} | {rel} | {crit} | {'yes' if _met(k, ours, paper) else 'no'} |")
+    for k, crit in (("wear_rate_rising_mach_0p5_to_2", "w(v) rising over Mach 0.5-2"),
+                    ("wear_rate_dip_mach_2_to_2p5", "w(v) falling over Mach 2-2.5 (strain-rate mechanism)"),
+                    ("wear_rate_rising_mach_2p5_to_5", "w(v) rising over Mach 2.5-5"),
+                    ("pitch_amplitude_grows_with_wear", "pitch amplitude growing with time under wear")):
+        lines.append(f"| `{k}` | {summary[k]} | true | | {crit} | {'yes' if summary[k] else 'no'} |")
+    lines += ["", "## Table 2, both passes", "", "| quantity | without F&W | with F&W | paper without | paper with |",
+              "|---|---|---|---|---|"]
+    for k, pw, pf in (("total_time_s", 9.475, 9.475), ("max_displacement_m", 6916, 6821),
+                      ("max_velocity_m_s", 1760, 1748), ("rms_ay_front_g_at_1700_linear_fit", 65.3, 78.4),
+                      ("max_abs_ay_front_g", None, 360), ("max_abs_pitch_deg", 0.04, None)):
+        v1, v2 = summary["pass1"][k], summary["pass2"][k]
+        fmt = lambda x: "n/a" if x is None else f"{x:.5g}"  # noqa: E731
+        lines.append(f"| `{k}` | {fmt(v1)} | {fmt(v2)} | {fmt(pw)} | {fmt(pf)} |")
+    if a.quick:
+        lines.append("\n_Quick run (first 1.2 s only): the targets are defined on the whole 9.475 s run._")
+    lines.append(f"\nTrack seed {a.seed}; scheme {res.pass1.scheme}; wall time {summary['wall_s']:.1f} s.\n")
+    md = "\n".join(lines)
+    (a.out / "comparison.md").write_text(md)
+    print(md)
+    log(f"[friction_wear] wrote {a.out}/ in {summary['wall_s']:.1f} s")
+    return summary
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,139 @@
+"""The paper's two-pass friction-and-wear workflow (Fig. 10) as one call.
+
+Pass 1 runs the case with mu = 0.2 and no wear. From its every-step s(t), v(t) and front-slipper
+F_n(t) come the RMS non-zero pressure and the contact fraction in a +-25 m/s window around each of
+ten speeds (Mach 0.5-5, Fig. 14d), the mu(PV) samples and their fit (Fig. 15), the wear rates of
+the surrogate at those speeds (Fig. 17), w(s) and h(s) (Figs. 18-19). Pass 2 runs the same case with
+the fitted mu(PV) and the worn gap g0 + h(s) (Fig. 20).
+"""
+
+from __future__ import annotations
+
+import time
+
+import equinox as eqx
+import numpy as np
+
+from . import analysis, wear
+from .case import WearProfile
+from .dynamics import VX, X
+from .friction import ConstantFriction, PVFriction, fit_pv_friction
+from .solve import Solution, simulate
+
+
+def wear_speeds(sound_speed_m_s, machs=np.arange(1, 11) * 0.5):
+    """The ten sliding speeds [m/s] of the paper's wear computations (Mach 0.5, 1.0, ..., 5.0)."""
+    return np.asarray(machs) * sound_speed_m_s
+
+
+def _power_law(v, y, at):
+    """Least-squares power law y = a v^b through the positive samples, evaluated at speeds `at`."""
+    ok = (y > 0) & np.isfinite(y)
+    if ok.sum() < 2:
+        return np.zeros_like(np.asarray(at, dtype=float))
+    coef = np.polyfit(np.log(v[ok]), np.log(y[ok]), 1)
+    return np.exp(np.polyval(coef, np.log(at)))
+
+
+def pass_one_inputs(solution, case, speeds_m_s, half_width_m_s=25.0, trend_speeds_m_s=np.arange(100.0, 1701.0, 100.0),
+                    outputs=None):
+    """Pass-1 statistics per speed window (Fig. 14d) and their trends at the wear speeds.
+
+    In each +-half_width window: RMS non-zero front pressure [MPa] and contact time fraction. One
+    window's value is a property of the rail stretch it crosses (chaotic dynamics), so the wear and
+    friction inputs are the power-law trends a v^b fitted through the windows at trend_speeds_m_s
+    and evaluated at speeds_m_s: positive, smooth, and from the whole run. Windows never reached
+    or without contact are left out of the fit."""
+    ts, ys = np.asarray(solution.ts), np.asarray(solution.ys)
+    out = analysis.step_outputs(solution, case) if outputs is None else outputs
+    w = analysis.step_weights(ts)
+    contact = np.abs(out["normal_front_N"]) > analysis.CONTACT_THRESHOLD_N
+
+    def stats(centres):
+        p_rms, frac = [], []
+        for vc in centres:
+            win = np.abs(ys[:, VX] - vc) <= half_width_m_s
+            p_rms.append(analysis.rms_nonzero(out["pressure_front_MPa"], w, win & contact))
+            tw = np.sum(w * win)
+            frac.append(float(np.sum(w * win * contact) / tw) if tw > 0 else np.nan)
+        return np.array(p_rms), np.array(frac)
+
+    speeds = np.asarray(speeds_m_s, dtype=float)
+    trend_v = np.asarray(trend_speeds_m_s, dtype=float)
+    p_win, f_win = stats(trend_v)
+    p_at, f_at = stats(speeds)
+    p_trend, f_trend = _power_law(trend_v, p_win, speeds), _power_law(trend_v, f_win, speeds)
+    return dict(speeds_m_s=speeds, rms_nonzero_pressure_MPa=p_trend, contact_fraction=f_trend,
+                pv_MPa_m_s=p_trend * speeds, window_rms_nonzero_pressure_MPa=p_at, window_contact_fraction=f_at,
+                trend_speeds_m_s=trend_v, trend_window_pressure_MPa=p_win, trend_window_contact_fraction=f_win)
+
+
+class WearResult(eqx.Module):
+    """Wear computation from pass 1: rates at the wear speeds and w(s), h(s) on a distance grid (SI)."""
+
+    speeds_m_s: np.ndarray
+    rates_m_per_m: np.ndarray
+    s_grid_m: np.ndarray
+    speed_of_s_m_s: np.ndarray
+    rate_of_s_m_per_m: np.ndarray
+    height_m: np.ndarray
+
+    def profile(self):
+        """The WearProfile h(s) that pass 2 adds to the gap."""
+        return WearProfile.from_table(self.s_grid_m, self.height_m)
+
+
+def wear_from_pass_one(solution, inputs, surrogate, ds_m=1.0, smooth_width=None):
+    """Wear rates at the wear speeds (Fig. 17), w(s) (Fig. 18) and h(s) (Fig. 19) from pass 1."""
+    ys = np.asarray(solution.ys)
+    rates = np.asarray(wear.wear_rates(surrogate, inputs["speeds_m_s"], inputs["rms_nonzero_pressure_MPa"] * 1e6,
+                                       inputs["contact_fraction"], smooth_width))
+    grid, v_s = wear.speed_along_distance(ys[:, X] - ys[0, X], ys[:, VX], ds_m)
+    w_s, h = wear.wear_height(grid, v_s, inputs["speeds_m_s"], rates)
+    return WearResult(inputs["speeds_m_s"], rates, grid, v_s, np.asarray(w_s), np.asarray(h))
+
+
+class TwoPass(eqx.Module):
+    """Everything the two-pass workflow computes."""
+
+    pass1: Solution
+    pass2: Solution
+    case1: object
+    case2: object
+    inputs: dict
+    mu_samples: tuple
+    friction_fit: dict
+    wear: WearResult
+    wall_s: dict
+
+
+def run_two_pass(case, surrogate, mu_samples=None, t1_s=None, scheme=None, progress=False, log=print):
+    """Run Fig. 10: pass 1 (mu = 0.2, no wear), friction fit and wear, pass 2 (fitted mu(PV), worn gap).
+
+    mu_samples: (PV [MPa m/s], mu) arrays to fit; by default Eq. 18 evaluated at pass 1's ten PV
+    points (the paper's friction FE model is not reproduced; the fit tool refits its samples).
+    """
+    t1 = case.t_end_s if t1_s is None else t1_s
+    walls = {}
+    case1 = eqx.tree_at(lambda c: (c.friction, c.wear), case, (ConstantFriction(0.2), WearProfile.none()))
+    t0 = time.perf_counter()
+    log(f"[two_pass] pass 1: mu = 0.2, no wear, 0 -> {t1} s")
+    sol1 = simulate(case1, 0.0, t1, scheme=scheme, progress=progress)
+    walls["pass1_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    speeds = wear_speeds(case.loads.sound_speed_m_s)
+    inputs = pass_one_inputs(sol1, case1, speeds)
+    if mu_samples is None:
+        pv = inputs["pv_MPa_m_s"]
+        mu_samples = (pv, np.asarray(PVFriction().mu(pv, 1.0)))
+    friction, fit = fit_pv_friction(*mu_samples)
+    wr = wear_from_pass_one(sol1, inputs, surrogate)
+    walls["wear_s"] = time.perf_counter() - t0
+    log(f"[two_pass] mu(PV) fit: rms residual {fit['rms_residual']:.2e}; wear height at "
+        f"{wr.s_grid_m[-1]:.0f} m: {wr.height_m[-1] * 1e3:.4f} mm")
+    case2 = eqx.tree_at(lambda c: (c.friction, c.wear), case, (friction, wr.profile()))
+    t0 = time.perf_counter()
+    log("[two_pass] pass 2: fitted mu(PV), worn gap g0 + h(s)")
+    sol2 = simulate(case2, 0.0, t1, scheme=scheme, progress=progress)
+    walls["pass2_s"] = time.perf_counter() - t0
+    return TwoPass(sol1, sol2, case1, case2, inputs, tuple(np.asarray(m) for m in mu_samples), fit, wr, walls)

@@ -4,7 +4,9 @@ For each scheme: compile time (first call less the second) and wall time of the 
 paper run, timed on its second call (one process pinned to one core), microseconds per step, steps taken; windows per second for batches of 1, 32 and
 128 Mach-5 windows (0.2 s each at 1700 m/s, different track seeds) spread over both cores (one
 pinned process per core, half the batch each); and accuracy: the ensemble-mean RMS front a_y
-over 32 seeds with its standard error, against RK4 at dt = 1e-6 s on the same seeds.
+over 32 seeds with its standard error, against RK4 at dt = 1e-6 s on the same seeds; the wear
+surrogate's cost per speed point and for h(s) of a whole run, and the two-pass workflow against one
+forward run. Timings are medians of --repeats calls after a compile call.
 Runs whose projected cost exceeds --budget-s are skipped and recorded as such.
 
     python -m experiments.benchmark [--out DIR] [--schemes rk4 symplectic_euler tsit5 kvaerno5]
@@ -50,27 +52,66 @@ def _worker(core, task, queue):
 
     case = jaxsled.load_case("dang2022")
     scheme = make_scheme(task["scheme"])
+    repeats = task.get("repeats", 1)
+
+    def timed(fn):
+        t = time.perf_counter()
+        out = fn()
+        return out, time.perf_counter() - t
+
+    if task["kind"] == "wear":
+        queue.put(dict(core=core, **_wear_costs(case, scheme, repeats)))
+        return
     if task["kind"] == "full":
-        t = time.perf_counter()
-        sol = jaxsled.simulate(case, scheme=scheme)  # compile (max_steps sizes the saved steps) and first run
-        first = time.perf_counter() - t
-        t = time.perf_counter()
-        sol = jaxsled.simulate(case, scheme=scheme)
-        wall = time.perf_counter() - t
+        sol, first = timed(lambda: jaxsled.simulate(case, scheme=scheme))  # compile and first run
+        walls = [timed(lambda: jaxsled.simulate(case, scheme=scheme))[1] for _ in range(repeats)]
+        wall = float(np.median(walls))
         steps = int(sol.num_steps)
-        queue.put(dict(core=core, compile_s=first - wall, first_call_s=first, wall_s=wall, steps=steps, us_per_step=wall / steps * 1e6,
+        queue.put(dict(core=core, compile_s=first - wall, first_call_s=first, wall_s=wall, wall_s_repeats=walls,
+                       steps=steps, us_per_step=wall / steps * 1e6,
                        max_velocity_m_s=float(np.max(np.asarray(sol.ys)[:, 1])), runtime=runtime.describe()))
         return
     seeds = task["seeds"]
     w = mc.Window()
     tracks = mc.window_tracks(case, w, seeds)
-    t = time.perf_counter()
-    mc.window_rms_g(case, w, seeds, scheme=scheme, tracks=tracks)
-    first = time.perf_counter() - t
-    t = time.perf_counter()
-    rms = mc.window_rms_g(case, w, seeds, scheme=scheme, tracks=tracks)
-    steady = time.perf_counter() - t
-    queue.put(dict(core=core, first_call_s=first, steady_s=steady, rms_g=[float(r) for r in rms]))
+    _, first = timed(lambda: mc.window_rms_g(case, w, seeds, scheme=scheme, tracks=tracks))
+    runs = [timed(lambda: mc.window_rms_g(case, w, seeds, scheme=scheme, tracks=tracks)) for _ in range(repeats)]
+    steady = float(np.median([r[1] for r in runs]))
+    queue.put(dict(core=core, first_call_s=first, steady_s=steady, rms_g=[float(r) for r in runs[0][0]]))
+
+
+def _wear_costs(case, scheme, repeats):
+    """Cost of the wear surrogate (per speed point, h(s) of a whole run) and of the two-pass workflow."""
+    import numpy as np
+
+    import jaxsled
+    from jaxsled import wear, workflow
+    from jaxsled.case import DATA_DIR
+
+    sur = wear.load_surrogate(DATA_DIR / "dang2022" / "wear.json")
+    quiet = lambda m: None  # noqa: E731
+
+    def median_time(fn, n):
+        fn()
+        ts = []
+        for _ in range(n):
+            t = time.perf_counter()
+            fn()
+            ts.append(time.perf_counter() - t)
+        return float(np.median(ts))
+
+    sol = jaxsled.simulate(case, scheme=scheme)
+    inputs = workflow.pass_one_inputs(sol, case, workflow.wear_speeds(case.loads.sound_speed_m_s))
+    v, p, f = inputs["speeds_m_s"], inputs["rms_nonzero_pressure_MPa"] * 1e6, inputs["contact_fraction"]
+    point = median_time(lambda: np.asarray(wear.wear_rates(sur, v, p, f)), 20) / v.size
+    h_run = median_time(lambda: workflow.wear_from_pass_one(sol, inputs, sur), 5)
+    forward = median_time(lambda: jaxsled.simulate(case, scheme=scheme), repeats)
+    two_pass = median_time(lambda: workflow.run_two_pass(case, sur, scheme=scheme, log=quiet), repeats)
+    return dict(surrogate_s_per_speed_point=point, surrogate_elements_per_point=sur.n_depth * sur.n_columns,
+                wear_height_whole_run_s=h_run, forward_run_s=forward, two_pass_workflow_s=two_pass,
+                two_pass_over_forward=two_pass / forward,
+                note="medians after a compile call; the two-pass time is run_two_pass (two whole runs, pass-1 "
+                     "statistics, friction fit, wear), without figures")
 
 
 def run_parallel(tasks):
@@ -89,10 +130,10 @@ def run_parallel(tasks):
     return sorted(results, key=lambda r: r["core"])
 
 
-def windows(scheme, batch, n_cores):
+def windows(scheme, batch, n_cores, repeats=1):
     seeds = list(range(batch))
     parts = [seeds[k::n_cores] for k in range(n_cores)] if batch >= n_cores else [seeds]
-    res = run_parallel([dict(kind="windows", scheme=scheme, seeds=p) for p in parts])
+    res = run_parallel([dict(kind="windows", scheme=scheme, seeds=p, repeats=repeats) for p in parts])
     steady = max(r["steady_s"] for r in res)
     rms = [None] * batch
     for p, r in zip(parts, res):
@@ -107,6 +148,8 @@ def main(argv=None):
     p.add_argument("--out", type=Path, default=Path("out/benchmark"))
     p.add_argument("--schemes", nargs="+", default=list(SCHEMES), choices=SCHEMES)
     p.add_argument("--budget-s", type=float, default=120.0, help="skip runs projected to take longer (default 120)")
+    p.add_argument("--repeats", type=int, default=3, help="timed repeats after the compile call; medians (default 3)")
+    p.add_argument("--no-wear", action="store_true", help="skip the wear-surrogate and two-pass costs")
     a = p.parse_args(argv)
     import numpy as np
 
@@ -132,7 +175,7 @@ def main(argv=None):
                 if projected > a.budget_s:
                     entry["windows"].append(dict(batch=batch, skipped=f"projected {projected:.0f} s > budget"))
                     continue
-            stats, rms = windows(name, batch, n_cores)
+            stats, rms = windows(name, batch, n_cores, a.repeats)
             entry["windows"].append(stats)
             print(f"[benchmark]   batch {batch}: {stats['windows_per_s']:.1f} windows/s", flush=True)
             if batch == ACCURACY_SEEDS:
@@ -154,10 +197,16 @@ def main(argv=None):
             entry["full_run"] = dict(skipped=f"projected {projected_full:.0f} s > budget from the batch-1 window")
         else:
             print(f"[benchmark] {name}: whole paper run", flush=True)
-            entry["full_run"] = run_parallel([dict(kind="full", scheme=name)])[0]
+            entry["full_run"] = run_parallel([dict(kind="full", scheme=name, repeats=a.repeats)])[0]
             print(f"[benchmark]   {entry['full_run']['wall_s']:.2f} s, {entry['full_run']['us_per_step']:.2f} us/step",
                   flush=True)
         record["schemes"][name] = entry
+        (a.out / "benchmark.json").write_text(json.dumps(record, indent=2) + "\n")
+    if not a.no_wear:
+        print("[benchmark] wear surrogate and two-pass workflow (default scheme)", flush=True)
+        record["wear"] = run_parallel([dict(kind="wear", scheme="symplectic_euler", repeats=a.repeats)])[0]
+        print(f"[benchmark]   {record['wear']['surrogate_s_per_speed_point'] * 1e3:.3f} ms per speed point; "
+              f"two-pass / forward = {record['wear']['two_pass_over_forward']:.2f}", flush=True)
         (a.out / "benchmark.json").write_text(json.dumps(record, indent=2) + "\n")
     print(f"[benchmark] wrote {a.out / 'benchmark.json'}", flush=True)
 

@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import dynamics, solve
+from . import dynamics, solve, validate
 from .loads import G_M_S2
 from .track import synthesize
 
@@ -35,25 +35,104 @@ def window_tracks(case, window, seeds, ds_m=0.05):
     return synthesize(case.spectrum, length, ds_m, seeds, x0_m=-window.margin_m)
 
 
+DESIGN_FIELDS = ("gap_m", "stiffness", "damping", "dmax_m", "exponent")
+
+
+def check_designs(case, designs):
+    """Validated designs: {field: array (D,) or (D, n_slippers)}, every value finite and > 0; returns (dict, D)."""
+    if not designs:
+        return {}, 1
+    n = case.slippers.count
+    out, sizes = {}, set()
+    for name, val in designs.items():
+        if name not in DESIGN_FIELDS:
+            raise ValueError(f"designs: unknown field {name!r}; expected one of {DESIGN_FIELDS}")
+        arr = validate.positive(f"designs.{name}", np.asarray(val, dtype=np.float64))
+        if arr.ndim not in (1, 2) or (arr.ndim == 2 and arr.shape[1] not in (1, n)):
+            raise ValueError(f"designs.{name}: shape {arr.shape}; expected (D,) or (D, {n})")
+        if name == "exponent" and np.any(arr < 1.0):
+            raise ValueError(f"designs.exponent: {arr.min()}; expected e >= 1 (Eq. 7)")
+        out[name] = arr
+        sizes.add(arr.shape[0])
+    if len(sizes) != 1:
+        raise ValueError(f"designs: fields have different numbers of design points {sorted(sizes)}; expected one D")
+    return out, sizes.pop()
+
+
+def apply_design(case, design):
+    """The case with slipper fields replaced by one design point {field: scalar or per-slipper} (traceable)."""
+    if not design:
+        return case
+    names = tuple(design)
+    shape = case.slippers.gap_m.shape
+    vals = tuple(jnp.broadcast_to(jnp.asarray(design[k], dtype=jnp.float64), shape) for k in names)
+    return eqx.tree_at(lambda c: tuple(getattr(c.slippers, k) for k in names), case, vals)
+
+
 def window_states(case, window, tracks):
     """Initial states (B, 7): resting on each segment at x = 0 with speed vx_m_s."""
-    def one(track):
-        c = eqx.tree_at(lambda c: c.track, case, track)
-        return dynamics.rest_state(c, 0.0, window.vx_m_s, window.t_s)
+    return jax.vmap(lambda tr: dynamics.rest_state(eqx.tree_at(lambda c: c.track, case, tr), 0.0, window.vx_m_s,
+                                                    window.t_s))(tracks)
 
-    return jax.vmap(one)(tracks)
+
+def window_rms(case, window, track, scheme, max_steps):
+    """Traceable RMS front a_y [m/s^2] of one window on one track segment, and the solver result code."""
+    c = eqx.tree_at(lambda c: c.track, case, track)
+    y0 = dynamics.rest_state(c, 0.0, window.vx_m_s, window.t_s)
+    t0 = jnp.asarray(window.t_s, dtype=jnp.float64)
+    t1 = t0 + window.duration_s
+    save = solve.SaveTimes(jnp.stack([t0 + window.settle_s, t1]))
+    _, ys, result, _ = solve.solve(c, y0, t0, t1, scheme, save, max_steps)
+    i2 = ys[:, dynamics.AY2]
+    return jnp.sqrt((i2[1] - i2[0]) / (window.duration_s - window.settle_s)), result._value
+
+
+@eqx.filter_jit
+def _grid(case, window, designs, tracks, scheme, max_steps):
+    def one(design, track):
+        return window_rms(apply_design(case, design), window, track, scheme, max_steps)
+
+    over_tracks = jax.vmap(one, in_axes=(None, 0))
+    return jax.vmap(over_tracks, in_axes=(0, None))(designs, tracks)
+
+
+class MCResult(eqx.Module):
+    """Monte-Carlo objective over designs x tracks: per-sample values, mean and standard error [g]."""
+
+    values_g: np.ndarray  # (D, S)
+    mean_g: np.ndarray  # (D,)
+    se_g: np.ndarray  # (D,)
+    seeds: np.ndarray  # (S,)
+
+
+def evaluate(case, designs=None, seeds=range(32), window=Window(), scheme=None, tracks=None):
+    """RMS front a_y [g] of `window` for every design point x every track seed, with common random numbers.
+
+    designs: {field: (D,) or (D, n_slippers)} over DESIGN_FIELDS (None: the case as it is, D = 1).
+    Every design sees the same track segments (one per seed), so differences between designs are
+    not confounded by different rails. One compiled vmap over designs and tracks.
+    """
+    designs, n_designs = check_designs(case, designs)
+    seeds = np.atleast_1d(np.asarray(seeds))
+    tracks = window_tracks(case, window, seeds) if tracks is None else tracks
+    scheme = solve.DEFAULT_SCHEME() if scheme is None else scheme
+    n = solve._bucket(scheme.max_steps(window.duration_s))
+    batched = {k: jnp.asarray(v) for k, v in designs.items()}
+    rms, codes = _grid(case, window, batched if designs else {"gap_m": jnp.asarray(case.slippers.gap_m)[None]},
+                       tracks, scheme, n)
+    codes, values = np.asarray(codes), np.asarray(rms) / G_M_S2
+    if np.any(codes != 0) or not np.all(np.isfinite(values)):
+        bad = np.argwhere((codes != 0) | ~np.isfinite(values))[0]
+        raise solve.SimulationError(f"montecarlo.evaluate: window failed at design {bad[0]}, seed {seeds[bad[1]]} "
+                                    f"(solver code {codes[tuple(bad)]}, value {values[tuple(bad)]})")
+    s = values.shape[1]
+    se = values.std(axis=1, ddof=1) / np.sqrt(s) if s > 1 else np.full(n_designs, np.nan)
+    return MCResult(values, values.mean(axis=1), se, seeds)
 
 
 def window_rms_g(case, window, seeds, scheme=None, tracks=None):
-    """RMS front a_y [g] of each seed's window (NumPy array), checked like `simulate`."""
-    tracks = window_tracks(case, window, seeds) if tracks is None else tracks
-    y0s = window_states(case, window, tracks)
-    t0 = window.t_s
-    ts_save = jnp.array([t0 + window.settle_s, t0 + window.duration_s])
-    ts, ys = solve.simulate_batch(case, tracks, y0s, t0, t0 + window.duration_s, scheme=scheme,
-                                  save=solve.SaveTimes(ts_save))
-    i2 = np.asarray(ys)[:, :, dynamics.AY2]
-    return np.sqrt((i2[:, 1] - i2[:, 0]) / (window.duration_s - window.settle_s)) / G_M_S2
+    """RMS front a_y [g] of each seed's window for the case as it is (NumPy array)."""
+    return evaluate(case, None, seeds, window, scheme, tracks).values_g[0]
 
 
 def mean_and_se(values):

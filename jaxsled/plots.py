@@ -179,3 +179,51 @@ def fig20(s_m, rail_m, height_m, gap0_m):
     ax[1].set(xlabel="sliding displacement [m]", ylabel="worn gap g0 + h(s) [mm]")
     fig.tight_layout()
     return fig
+
+
+def gap_sweep(gaps_mm, mean_g, se_g, min_mm=None, min_ci_mm=None, path_mm=None, path_g=None, paper_mm=1.9):
+    """Fig. 25 in the manner of the paper: RMS a_y at Mach 5 against gap, with 68 % and 95 % bands
+    (1 and 2 standard errors over tracks), the minimum's interval and the optimiser's path."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    g, m, s = np.asarray(gaps_mm), np.asarray(mean_g), np.asarray(se_g)
+    ax.fill_between(g, m - 2 * s, m + 2 * s, alpha=0.2, lw=0, label="+-2 SE")
+    ax.fill_between(g, m - s, m + s, alpha=0.35, lw=0, label="+-1 SE")
+    ax.plot(g, m, "o-", label="track mean")
+    if min_ci_mm is not None:
+        ax.axvspan(*min_ci_mm, color="g", alpha=0.12, label=f"minimum, 90 % bootstrap: {min_mm:.2f} mm")
+    if path_mm is not None:
+        pg = [np.nan if v is None else v for v in (path_g or [None] * len(path_mm))]
+        ax.plot(path_mm[: len(pg)], pg, "r.-", label="optimiser path (its estimates)")
+        ax.plot(path_mm[-1], np.interp(path_mm[-1], g, m), "r*", ms=12, label="optimiser result")
+    ax.axvline(paper_mm, color="k", ls=":", label=f"paper's minimum {paper_mm} mm")
+    ax.set(xlabel="slipper-rail gap [mm]", ylabel="RMS front a_y at Mach 5 [g]")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def optimiser_history(history, names):
+    """Objective [g] (with its standard error) and design variables against iteration."""
+    its = [h for h in history if "objective_g" in h]
+    fig, ax = plt.subplots(1, 1 + len(names), figsize=(4 * (1 + len(names)), 3.5))
+    ax = np.atleast_1d(ax)
+    ax[0].errorbar([h["iteration"] for h in its], [h["objective_g"] for h in its],
+                   yerr=[h["objective_se_g"] for h in its], fmt="o-")
+    ax[0].set(xlabel="iteration", ylabel="objective [g]")
+    for k, n in enumerate(names):
+        ax[k + 1].plot([h["iteration"] for h in history], [h["design"][n] for h in history], "o-")
+        ax[k + 1].set(xlabel="iteration", ylabel=n + " [SI]")
+    fig.tight_layout()
+    return fig
+
+
+def estimator_validation(gaps_mm, fd, fd_se, est, est_se, name):
+    """Gradient estimator against the sweep's central finite-difference slopes, with 1-SE bars."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.errorbar(np.asarray(gaps_mm) - 0.01, fd, yerr=fd_se, fmt="ko", label="sweep central difference")
+    ax.errorbar(np.asarray(gaps_mm) + 0.01, est, yerr=est_se, fmt="rs", label=f"{name} estimator")
+    ax.axhline(0.0, color="k", lw=0.5)
+    ax.set(xlabel="gap [mm]", ylabel="dJ/du [g per unit u]")
+    ax.legend()
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,178 @@
+"""Gap design on the built-in case: a Monte-Carlo sweep of the Mach-5 RMS against the gap, a
+validation of the gradient estimator on it, and an optax optimisation from a start away from the
+sweep's minimum.
+
+1. Sweep: RMS front a_y over the Mach-5 window (montecarlo.Window: 0.2 s at 1700 m/s from the
+   paper run's time 9.2 s, 0.02 s unscored settling) at --gaps gaps over 1.0-3.0 mm and --tracks
+   track seeds, the same seeds at every gap; 90 % bootstrap interval of the minimum's location.
+2. Validation: the estimator (default: smoothed) at every sweep gap against the sweep's central
+   finite-difference slope (combined standard errors, sign where the slope is significant).
+3. Optimiser: optax Adam with clipping and box projection, from --start-mm, with progress per
+   iteration; its cost is kept to at most half the sweep's, counted in simulated windows.
+
+Writes optimise.json and figures (the sweep with its bands and the optimiser's path; objective and
+design against iteration; the estimator against the finite-difference slopes) to --out.
+
+    python -m experiments.optimise_gap [--out DIR] [--tracks N] [--quick] [--params gap_m [stiffness damping ...]]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from jaxsled import runtime
+
+PAPER_OPTIMUM_MM = 1.9  # Dang et al. (2022), Fig. 25: the minimum of seven gaps at Mach 5
+
+
+def bootstrap_minimum(gaps_mm, values, n_boot=2000, seed=0):
+    """Location [mm] of the minimum of the track-mean curve (quadratic through the lowest point and its
+    neighbours) and its 90 % bootstrap interval over tracks (the same resampled tracks at every gap)."""
+    import numpy as np
+
+    def argmin(curve):
+        i = int(np.argmin(curve))
+        if i == 0 or i == len(curve) - 1:
+            return float(gaps_mm[i])
+        x, y = gaps_mm[i - 1:i + 2], curve[i - 1:i + 2]
+        a, b, _ = np.polyfit(x, y, 2)
+        return float(-b / (2 * a)) if a > 0 else float(gaps_mm[i])
+
+    rng = np.random.default_rng(seed)
+    s = values.shape[1]
+    boots = np.array([argmin(values[:, rng.integers(0, s, s)].mean(axis=1)) for _ in range(n_boot)])
+    return argmin(values.mean(axis=1)), (float(np.percentile(boots, 5)), float(np.percentile(boots, 95)))
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", type=Path, default=Path("out/optimise_gap"), help="output folder (default %(default)s)")
+    p.add_argument("--tracks", type=int, default=32, help="track seeds in the sweep (default %(default)s)")
+    p.add_argument("--gaps", type=int, default=9, help="sweep gaps over 1.0-3.0 mm (default %(default)s)")
+    p.add_argument("--quick", action="store_true", help="a smoke test under a minute: 5 gaps, 4 tracks, short windows")
+    p.add_argument("--params", nargs="+", default=["gap_m"], help="design variables (default gap_m); also "
+                   "stiffness, damping, dmax_m, exponent")
+    p.add_argument("--estimator", default="smoothed", choices=["smoothed", "truncated", "finite_difference"])
+    p.add_argument("--start-mm", type=float, default=2.8, help="starting gap [mm] (default %(default)s)")
+    p.add_argument("--iterations", type=int, default=8, help="optimiser iterations (default %(default)s)")
+    p.add_argument("--seed", type=int, default=1000, help="first track seed (default %(default)s)")
+    a = p.parse_args(argv)
+    if a.tracks < 4 or a.gaps < 3:
+        p.error(f"--tracks {a.tracks}, --gaps {a.gaps}: expected at least 4 tracks and 3 gaps")
+    if not 1.0 <= a.start_mm <= 3.0:
+        p.error(f"--start-mm {a.start_mm}: expected a gap inside the design bounds 1.0-3.0 mm")
+    if not runtime.backend_started():
+        runtime.pin(1)
+
+    import numpy as np
+
+    import jaxsled
+    from jaxsled import design, montecarlo, plots
+
+    a.out.mkdir(parents=True, exist_ok=True)
+    log = lambda m: print(m, flush=True)  # noqa: E731
+    wall0 = time.perf_counter()
+    case = jaxsled.load_case("dang2022")
+    n_gaps, n_tracks = (5, 4) if a.quick else (a.gaps, a.tracks)
+    window = montecarlo.Window(duration_s=0.03, settle_s=0.01) if a.quick else montecarlo.Window()
+    seeds = np.arange(a.seed, a.seed + n_tracks)
+    space = design.Space.build(a.params)
+    gaps_mm = np.linspace(1.0, 3.0, n_gaps)
+
+    # 1. sweep: every gap on the same tracks
+    log(f"[optimise_gap] sweep: {n_gaps} gaps x {n_tracks} tracks, window {window.duration_s} s at "
+        f"{window.vx_m_s} m/s")
+    t = time.perf_counter()
+    tracks = montecarlo.window_tracks(case, window, seeds)
+    sweep = montecarlo.evaluate(case, {"gap_m": gaps_mm * 1e-3}, seeds, window, tracks=tracks)
+    sweep_wall = time.perf_counter() - t
+    for g, m, s in zip(gaps_mm, sweep.mean_g, sweep.se_g):
+        log(f"[optimise_gap]   gap {g:.2f} mm: {m:.2f} +- {s:.2f} g")
+    sweep_min, sweep_ci = bootstrap_minimum(gaps_mm, sweep.values_g)
+    sweep_windows = int(sweep.values_g.size)
+
+    # 2. the estimator against the sweep's central finite-difference slopes (per unit of u = gap / 2 mm)
+    gap_space = design.Space.build(("gap_m",))
+    du = gap_space.to_unit(gaps_mm[2:] * 1e-3)[...] - gap_space.to_unit(gaps_mm[:-2] * 1e-3)
+    fd_per_track = (sweep.values_g[2:] - sweep.values_g[:-2]) / du[:, None]
+    fd_slope = fd_per_track.mean(axis=1)
+    fd_se = fd_per_track.std(axis=1, ddof=1) / np.sqrt(n_tracks)
+    log(f"[optimise_gap] validating the {a.estimator} estimator at {n_gaps - 2} interior gaps")
+    est_fn = design.ESTIMATORS[a.estimator]
+    ests = [est_fn(case, gap_space, gap_space.to_unit([g * 1e-3]), seeds, window=window, tracks=tracks)
+            for g in gaps_mm[1:-1]]
+    eg = np.array([e.grad[0] for e in ests])
+    ese = np.array([e.se[0] for e in ests])
+    combined = np.sqrt(ese**2 + fd_se**2)
+    agree = np.abs(eg - fd_slope) <= combined
+    significant = np.abs(fd_slope) > 2 * fd_se
+    sign_ok = np.sign(eg[significant]) == np.sign(fd_slope[significant])
+    validation = dict(gaps_mm=gaps_mm[1:-1].tolist(), fd_slope_g_per_u=fd_slope.tolist(), fd_se=fd_se.tolist(),
+                      estimator_g_per_u=eg.tolist(), estimator_se=ese.tolist(), agree=agree.tolist(),
+                      agree_fraction=float(agree.mean()), fd_significant=significant.tolist(),
+                      sign_agrees_where_significant=bool(np.all(sign_ok)),
+                      windows_per_estimate=int(ests[0].windows), unit="g per unit of u, u = (gap - 1 mm) / 2 mm")
+    log(f"[optimise_gap]   agreement within combined SE at {agree.sum()}/{agree.size} gaps; "
+        f"{significant.sum()} significant FD slopes, signs {'agree' if np.all(sign_ok) else 'DISAGREE'}")
+
+    # 3. optimiser: at most half the sweep's windows in all
+    budget = sweep_windows // 2
+    per_iter = max(1, budget // a.iterations)
+    directions = 1
+    opt_tracks = max(2, per_iter // (2 * directions)) if a.estimator == "smoothed" else max(2, per_iter // 2)
+    opt_seeds = seeds[:min(opt_tracks, n_tracks)]
+    u0 = space.to_unit([{"gap_m": a.start_mm * 1e-3}.get(n, float(np.asarray(getattr(case.slippers, n))[0]))
+                        for n in space.names])
+    log(f"[optimise_gap] optimiser: {a.estimator}, {a.iterations} iterations x {len(opt_seeds)} tracks "
+        f"(budget {budget} windows, half the sweep's {sweep_windows}), start {a.start_mm} mm")
+    t = time.perf_counter()
+    kw = dict(directions=directions, sigma=0.1) if a.estimator == "smoothed" else {}
+    history = design.optimise(case, space, u0, opt_seeds, estimator=a.estimator, iterations=a.iterations,
+                              window=window, log=log, **kw)
+    opt_wall = time.perf_counter() - t
+    opt_windows = int(sum(h.get("windows", 0) for h in history))
+    gaps_path = np.array([h["design"]["gap_m"] * 1e3 for h in history]) if "gap_m" in space.names else None
+    tail = gaps_path[len(gaps_path) // 2:] if gaps_path is not None else None
+    optimum = float(tail.mean()) if tail is not None else None
+    optimum_ci = (float(np.percentile(tail, 5)), float(np.percentile(tail, 95))) if tail is not None else None
+
+    result = dict(
+        optimum_gap_mm=optimum, optimum_gap_ci_mm=optimum_ci,
+        optimum_note="mean of the second half of the iterates; interval: their 5-95 % range",
+        sweep_min_gap_mm=sweep_min, sweep_min_gap_ci_mm=sweep_ci,
+        optimum_inside_sweep_ci=bool(optimum is not None and sweep_ci[0] <= optimum <= sweep_ci[1]),
+        paper_optimum_gap_mm=PAPER_OPTIMUM_MM,
+        iterations=a.iterations, estimator=a.estimator, params=list(space.names),
+        optimiser_windows=opt_windows, sweep_windows=sweep_windows,
+        optimiser_cost_over_sweep=opt_windows / sweep_windows,
+        wall_s=None, sweep_wall_s=sweep_wall, optimiser_wall_s=opt_wall,
+        sweep=dict(gaps_mm=gaps_mm.tolist(), mean_g=sweep.mean_g.tolist(), se_g=sweep.se_g.tolist(),
+                   seeds=seeds.tolist(), values_g=sweep.values_g.tolist()),
+        validation=validation, history=history,
+        window=dict(t_s=window.t_s, vx_m_s=window.vx_m_s, duration_s=window.duration_s, settle_s=window.settle_s),
+        quick=a.quick,
+    )
+    log("[optimise_gap] writing figures")
+    figs = {
+        "sweep.png": plots.gap_sweep(gaps_mm, sweep.mean_g, sweep.se_g, sweep_min, sweep_ci, path_mm=gaps_path,
+                                     path_g=[h.get("objective_g") for h in history], paper_mm=PAPER_OPTIMUM_MM),
+        "iterations.png": plots.optimiser_history(history, space.names),
+        "estimator_validation.png": plots.estimator_validation(gaps_mm[1:-1], fd_slope, fd_se, eg, ese, a.estimator),
+    }
+    for name, fig in figs.items():
+        fig.savefig(a.out / name, dpi=110)
+    result["wall_s"] = time.perf_counter() - wall0
+    (a.out / "optimise.json").write_text(json.dumps(result, indent=2, default=float) + "\n")
+    log(f"[optimise_gap] sweep minimum {sweep_min:.2f} mm (90 % CI {sweep_ci[0]:.2f}-{sweep_ci[1]:.2f}); "
+        + (f"optimiser {optimum:.2f} mm ({'inside' if result['optimum_inside_sweep_ci'] else 'outside'} the CI) "
+           if optimum is not None else "")
+        + f"with {opt_windows} windows against the sweep's {sweep_windows}; paper 1.9 mm; "
+        f"wrote {a.out}/ in {result['wall_s']:.1f} s")
+    return result
+
+
+if __name__ == "__main__":
+    main()

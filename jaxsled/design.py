@@ -1,0 +1,251 @@
+"""Gap design: gradient estimators of the expected window RMS over tracks, and an optax optimiser.
+
+The objective is J(u) = E_track[RMS front a_y over a Mach-5 window] at the design u, a point of
+the unit box [0, 1]^k mapped to SI design values by a `Space` (linear, or logarithmic for K, c
+and DMAX). The dynamics are chaotic (separation grows like exp(800 t)), so the derivative of one
+window's RMS along its trajectory is not the derivative of the expectation. Estimators here:
+
+- `pathwise_gradient`: jax.grad through the whole window, averaged over tracks (explodes beyond a
+  few ms; exposed so that this can be seen and for short horizons).
+- `truncated_gradient`: jax.grad with the state's sensitivity reset every `horizon_s` (truncated
+  back-propagation through time): bounded, but biased, because the response of the state
+  distribution to the design over longer times is cut away.
+- `smoothed_gradient`: Gaussian smoothing, antithetic pairs u +- sigma eps on common track seeds:
+  an unbiased gradient of the sigma-smoothed objective, from forward windows only.
+- `fd_gradient`: central differences of the ensemble mean with common tracks (the reference).
+
+Each returns an `Estimate` with the per-sample mean, its standard error and its cost in simulated
+windows. `optimise` drives optax (Adam, clipped) with an estimator and projects onto the box.
+"""
+
+from __future__ import annotations
+
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from . import dynamics, montecarlo, solve
+from .loads import G_M_S2
+from .montecarlo import DESIGN_FIELDS, Window
+
+DEFAULT_BOUNDS = {  # SI bounds and scaling of each design variable
+    "gap_m": (1.0e-3, 3.0e-3, False),
+    "stiffness": (5e9, 1e11, True),
+    "damping": (5e3, 2e5, True),
+    "dmax_m": (2e-6, 5e-5, True),
+    "exponent": (1.1, 2.0, False),
+}
+
+
+class Space(eqx.Module):
+    """Design variables (names from DESIGN_FIELDS), SI bounds and scaling; u in [0, 1]^k <-> SI values."""
+
+    names: tuple = eqx.field(static=True)
+    lower: tuple = eqx.field(static=True)
+    upper: tuple = eqx.field(static=True)
+    log: tuple = eqx.field(static=True)
+
+    @classmethod
+    def build(cls, names=("gap_m",), bounds=None):
+        """A Space over `names`; bounds {name: (lower, upper)} in SI override DEFAULT_BOUNDS."""
+        names = tuple(names)
+        if not names:
+            raise ValueError("Space: expected at least one design variable")
+        lo, hi, lg = [], [], []
+        for n in names:
+            if n not in DESIGN_FIELDS:
+                raise ValueError(f"Space: unknown design variable {n!r}; expected one of {DESIGN_FIELDS}")
+            a, b, is_log = DEFAULT_BOUNDS[n]
+            if bounds and n in bounds:
+                a, b = (float(v) for v in bounds[n])
+            if not (np.isfinite(a) and np.isfinite(b) and 0 < a < b):
+                raise ValueError(f"Space: bounds of {n} = ({a}, {b}); expected 0 < lower < upper, finite")
+            lo.append(a)
+            hi.append(b)
+            lg.append(is_log)
+        return cls(names, tuple(lo), tuple(hi), tuple(lg))
+
+    def to_si(self, u):
+        """SI values (..., k) of unit-box points u (..., k)."""
+        u = jnp.asarray(u, dtype=jnp.float64)
+        lo, hi = jnp.asarray(self.lower), jnp.asarray(self.upper)
+        lin = lo + u * (hi - lo)
+        logv = jnp.exp(jnp.log(lo) + u * (jnp.log(hi) - jnp.log(lo)))
+        return jnp.where(jnp.asarray(self.log), logv, lin)
+
+    def to_unit(self, x):
+        """Unit-box coordinates of SI values x (..., k)."""
+        x = np.asarray(x, dtype=np.float64)
+        lo, hi = np.asarray(self.lower), np.asarray(self.upper)
+        lin = (x - lo) / (hi - lo)
+        logu = (np.log(x) - np.log(lo)) / (np.log(hi) - np.log(lo))
+        return np.where(np.asarray(self.log), logu, lin)
+
+    def designs(self, u):
+        """{name: (D,)} SI design points for montecarlo.evaluate from unit points u (D, k)."""
+        x = np.asarray(self.to_si(np.atleast_2d(u)))
+        return {n: x[:, i] for i, n in enumerate(self.names)}
+
+
+class Estimate(eqx.Module):
+    """A gradient estimate dJ/du [g per unit of u]: mean, standard error, cost in windows, wall time [s]."""
+
+    grad: np.ndarray
+    se: np.ndarray
+    objective_g: float
+    objective_se_g: float
+    windows: int
+    wall_s: float
+    name: str = eqx.field(static=True)
+
+
+def _mean_se(samples):
+    s = np.asarray(samples)
+    return s.mean(axis=0), s.std(axis=0, ddof=1) / np.sqrt(s.shape[0])
+
+
+def fd_gradient(case, space, u, seeds, h=0.05, window=Window(), scheme=None, tracks=None):
+    """Central finite differences of the ensemble mean, common tracks: (J(u + h e_i) - J(u - h e_i)) / 2h."""
+    t = time.perf_counter()
+    u = np.asarray(u, dtype=float)
+    k = u.size
+    pts = np.concatenate([u + h * np.eye(k), u - h * np.eye(k)])
+    res = montecarlo.evaluate(case, space.designs(pts), seeds, window, scheme, tracks)
+    per_track = (res.values_g[:k] - res.values_g[k:]).T / (2 * h)  # (S, k)
+    g, se = _mean_se(per_track)
+    f = res.values_g.mean(axis=0)
+    return Estimate(g, se, float(f.mean()), float(f.std(ddof=1) / np.sqrt(f.size)), res.values_g.size,
+                    time.perf_counter() - t, "finite_difference")
+
+
+def smoothed_gradient(case, space, u, seeds, sigma=0.05, directions=4, key=0, window=Window(), scheme=None,
+                      tracks=None):
+    """Antithetic Gaussian smoothing with common tracks: mean of (J(u + s e) - J(u - s e)) e / 2s, e ~ N(0, I).
+
+    Samples are (direction, track) pairs; the same directions and tracks at both signs."""
+    t = time.perf_counter()
+    u = np.asarray(u, dtype=float)
+    eps = np.random.default_rng(key).standard_normal((directions, u.size))
+    pts = np.concatenate([u + sigma * eps, u - sigma * eps])
+    res = montecarlo.evaluate(case, space.designs(pts), seeds, window, scheme, tracks)
+    plus, minus = res.values_g[:directions], res.values_g[directions:]  # (M, S)
+    per = ((plus - minus) / (2 * sigma))[:, :, None] * eps[:, None, :]  # (M, S, k)
+    g, se = _mean_se(per.reshape(-1, u.size))
+    f = 0.5 * (plus + minus).mean(axis=0)  # per-track objective, smoothed
+    return Estimate(g, se, float(f.mean()), float(f.std(ddof=1) / np.sqrt(f.size)), res.values_g.size,
+                    time.perf_counter() - t, "smoothed")
+
+
+def _window_rms_truncated(case, window, track, scheme, horizon_s):
+    """RMS front a_y [m/s^2] of one window whose state sensitivity is reset every horizon_s (traceable)."""
+    c = eqx.tree_at(lambda c: c.track, case, track)
+    y0 = dynamics.rest_state(c, 0.0, window.vx_m_s, window.t_s)
+    t0 = jnp.asarray(window.t_s, dtype=jnp.float64)
+    end = solve.SaveEnd()
+    ts = scheme.max_steps(window.settle_s)
+    _, ys, r0, _ = solve.solve(c, y0, t0, t0 + window.settle_s, scheme, end, ts)
+    scored = window.duration_s - window.settle_s
+    n_seg = max(1, int(round(scored / horizon_s)))
+    h = scored / n_seg
+    steps = scheme.max_steps(h)
+
+    def segment(carry, k):
+        y, code = carry
+        ta = t0 + window.settle_s + k * h
+        y = jax.lax.stop_gradient(y)
+        _, ye, r, _ = solve.solve(c, y, ta, ta + h, scheme, end, steps)
+        ye = ye[-1]
+        return (ye, jnp.maximum(code, r._value)), ye[dynamics.AY2] - y[dynamics.AY2]
+
+    (_, code), di = jax.lax.scan(segment, (ys[-1], r0._value), jnp.arange(n_seg))
+    return jnp.sqrt(jnp.sum(di) / scored), code
+
+
+def _pathwise_objective(case, space, window, tracks, scheme, horizon_s):
+    def per_track(u, track):
+        c = montecarlo.apply_design(case, dict(zip(space.names, space.to_si(u))))
+        if horizon_s is None:
+            n = solve._bucket(scheme.max_steps(window.duration_s))
+            rms, code = montecarlo.window_rms(c, window, track, scheme, n)
+        else:
+            rms, code = _window_rms_truncated(c, window, track, scheme, horizon_s)
+        return rms / G_M_S2, code
+
+    def grads(u):
+        return jax.vmap(lambda tr: jax.value_and_grad(per_track, has_aux=True)(u, tr))(tracks)
+
+    return grads
+
+
+@eqx.filter_jit
+def _pathwise_jit(case, space, u, window, tracks, scheme, horizon_s):
+    return _pathwise_objective(case, space, window, tracks, scheme, horizon_s)(u)
+
+
+def pathwise_gradient(case, space, u, seeds, window=Window(), scheme=None, tracks=None, horizon_s=None):
+    """jax.grad of each track's window RMS, averaged over tracks (horizon_s: truncated back-propagation)."""
+    t = time.perf_counter()
+    scheme = solve.DEFAULT_SCHEME() if scheme is None else scheme
+    tracks = montecarlo.window_tracks(case, window, np.atleast_1d(seeds)) if tracks is None else tracks
+    (vals, codes), g = _pathwise_jit(case, space, jnp.asarray(u, dtype=jnp.float64), window, tracks, scheme,
+                                     horizon_s)
+    if np.any(np.asarray(codes) != 0):
+        raise solve.SimulationError("pathwise_gradient: a window's solve failed")
+    g = np.asarray(g)
+    gm, gse = _mean_se(g)
+    v = np.asarray(vals)
+    return Estimate(gm, gse, float(v.mean()), float(v.std(ddof=1) / np.sqrt(v.size)), int(v.size),
+                    time.perf_counter() - t, "pathwise" if horizon_s is None else f"truncated({horizon_s * 1e3:g} ms)")
+
+
+def truncated_gradient(case, space, u, seeds, horizon_s=0.005, window=Window(), scheme=None, tracks=None):
+    """Truncated-window AD: the sensitivity of the state is reset every horizon_s [s] (biased, bounded)."""
+    return pathwise_gradient(case, space, u, seeds, window, scheme, tracks, horizon_s=horizon_s)
+
+
+ESTIMATORS = {"smoothed": smoothed_gradient, "truncated": truncated_gradient, "pathwise": pathwise_gradient,
+              "finite_difference": fd_gradient}
+
+
+def project(u):
+    """Projection onto the unit box (the design bounds): optax.projections.projection_box."""
+    return optax.projections.projection_box(jnp.asarray(u), 0.0, 1.0)
+
+
+def optimise(case, space, u0, seeds, estimator="smoothed", iterations=8, learning_rate=0.15, clip=1.0,
+             window=Window(), scheme=None, log=print, **estimator_kw):
+    """Minimise the expected window RMS over the box with optax (clip, then Adam) and projection.
+
+    The same track seeds at every iteration (common random numbers: the optimiser minimises the
+    sample-average objective over those tracks). Returns a list of per-iteration records (the design
+    in SI and unit coordinates, objective and its standard error [g], gradient and its standard error)."""
+    if estimator not in ESTIMATORS:
+        raise ValueError(f"optimise: estimator {estimator!r}; expected one of {sorted(ESTIMATORS)}")
+    est_fn = ESTIMATORS[estimator]
+    tracks = montecarlo.window_tracks(case, window, np.atleast_1d(seeds))
+    opt = optax.chain(optax.clip_by_global_norm(clip), optax.adam(learning_rate))
+    u = project(jnp.asarray(u0, dtype=jnp.float64))
+    state = opt.init(u)
+    history = []
+    for it in range(iterations):
+        kw = dict(estimator_kw)
+        if estimator == "smoothed":
+            kw.setdefault("key", it)
+        est = est_fn(case, space, np.asarray(u), seeds, window=window, scheme=scheme, tracks=tracks, **kw)
+        x = np.asarray(space.to_si(u))
+        history.append(dict(iteration=it, u=np.asarray(u).tolist(), design={n: float(v) for n, v in zip(space.names, x)},
+                            objective_g=est.objective_g, objective_se_g=est.objective_se_g,
+                            grad=est.grad.tolist(), grad_se=est.se.tolist(), windows=est.windows, wall_s=est.wall_s))
+        log(f"[optimise] it {it}: J = {est.objective_g:.2f} +- {est.objective_se_g:.2f} g; grad "
+            f"{np.array2string(est.grad, precision=2)} +- {np.array2string(est.se, precision=2)}; design "
+            + ", ".join(f"{n} = {v:.4g}" for n, v in zip(space.names, x)))
+        updates, state = opt.update(jnp.asarray(est.grad), state, u)
+        u = project(optax.apply_updates(u, updates))
+    x = np.asarray(space.to_si(u))
+    history.append(dict(iteration=iterations, u=np.asarray(u).tolist(),
+                        design={n: float(v) for n, v in zip(space.names, x)}, final=True))
+    return history

@@ -50,7 +50,7 @@ def bootstrap_minimum(gaps_mm, values, n_boot=2000, seed=0):
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, default=Path("out/optimise_gap"), help="output folder (default %(default)s)")
-    p.add_argument("--tracks", type=int, default=32, help="track seeds in the sweep (default %(default)s)")
+    p.add_argument("--tracks", type=int, default=64, help="track seeds in the sweep (default %(default)s)")
     p.add_argument("--gaps", type=int, default=9, help="sweep gaps over 1.0-3.0 mm (default %(default)s)")
     p.add_argument("--quick", action="store_true", help="a smoke test under a minute: 5 gaps, 4 tracks, short windows")
     p.add_argument("--params", nargs="+", default=["gap_m"], help="design variables (default gap_m); also "

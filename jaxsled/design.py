@@ -216,9 +216,29 @@ def project(u):
     return optax.projections.projection_box(jnp.asarray(u), 0.0, 1.0)
 
 
+def minimise(estimate, u0, iterations=8, learning_rate=0.15, clip=1.0, callback=None):
+    """Projected optax minimisation on the unit box: clip the gradient norm, Adam step, project.
+
+    The learning rate follows a cosine decay from learning_rate to a tenth of it over the
+    iterations (noisy gradients: large early steps, settled late iterates).
+    estimate(u, iteration) -> (gradient (k,), info); callback(iteration, u, info) is called
+    before each step. Returns the final u."""
+    schedule = optax.cosine_decay_schedule(learning_rate, max(iterations, 1), alpha=0.1)
+    opt = optax.chain(optax.clip_by_global_norm(clip), optax.adam(schedule))
+    u = project(jnp.asarray(u0, dtype=jnp.float64))
+    state = opt.init(u)
+    for it in range(iterations):
+        grad, info = estimate(np.asarray(u), it)
+        if callback is not None:
+            callback(it, np.asarray(u), info)
+        updates, state = opt.update(jnp.asarray(grad, dtype=jnp.float64), state, u)
+        u = project(optax.apply_updates(u, updates))
+    return np.asarray(u)
+
+
 def optimise(case, space, u0, seeds, estimator="smoothed", iterations=8, learning_rate=0.15, clip=1.0,
              window=Window(), scheme=None, log=print, **estimator_kw):
-    """Minimise the expected window RMS over the box with optax (clip, then Adam) and projection.
+    """Minimise the expected window RMS over the box with `minimise` and a gradient estimator.
 
     The same track seeds at every iteration (common random numbers: the optimiser minimises the
     sample-average objective over those tracks). Returns a list of per-iteration records (the design
@@ -227,25 +247,26 @@ def optimise(case, space, u0, seeds, estimator="smoothed", iterations=8, learnin
         raise ValueError(f"optimise: estimator {estimator!r}; expected one of {sorted(ESTIMATORS)}")
     est_fn = ESTIMATORS[estimator]
     tracks = montecarlo.window_tracks(case, window, np.atleast_1d(seeds))
-    opt = optax.chain(optax.clip_by_global_norm(clip), optax.adam(learning_rate))
-    u = project(jnp.asarray(u0, dtype=jnp.float64))
-    state = opt.init(u)
     history = []
-    for it in range(iterations):
+
+    def estimate(u, it):
         kw = dict(estimator_kw)
         if estimator == "smoothed":
             kw.setdefault("key", it)
-        est = est_fn(case, space, np.asarray(u), seeds, window=window, scheme=scheme, tracks=tracks, **kw)
+        est = est_fn(case, space, u, seeds, window=window, scheme=scheme, tracks=tracks, **kw)
+        return est.grad, est
+
+    def record(it, u, est):
         x = np.asarray(space.to_si(u))
-        history.append(dict(iteration=it, u=np.asarray(u).tolist(), design={n: float(v) for n, v in zip(space.names, x)},
+        history.append(dict(iteration=it, u=u.tolist(), design={n: float(v) for n, v in zip(space.names, x)},
                             objective_g=est.objective_g, objective_se_g=est.objective_se_g,
                             grad=est.grad.tolist(), grad_se=est.se.tolist(), windows=est.windows, wall_s=est.wall_s))
         log(f"[optimise] it {it}: J = {est.objective_g:.2f} +- {est.objective_se_g:.2f} g; grad "
             f"{np.array2string(est.grad, precision=2)} +- {np.array2string(est.se, precision=2)}; design "
             + ", ".join(f"{n} = {v:.4g}" for n, v in zip(space.names, x)))
-        updates, state = opt.update(jnp.asarray(est.grad), state, u)
-        u = project(optax.apply_updates(u, updates))
+
+    u = minimise(estimate, u0, iterations, learning_rate, clip, callback=record)
     x = np.asarray(space.to_si(u))
-    history.append(dict(iteration=iterations, u=np.asarray(u).tolist(),
-                        design={n: float(v) for n, v in zip(space.names, x)}, final=True))
+    history.append(dict(iteration=iterations, u=u.tolist(), design={n: float(v) for n, v in zip(space.names, x)},
+                        final=True))
     return history

@@ -56,3 +56,34 @@ def test_friction_wear_quick(tmp_path):
                  "fig18_19_wear_vs_displacement.png", "fig20_worn_gap.png", "fig22_pitch.png",
                  "fig23_ay_with.png", "fig24_rms_vs_velocity.png", "comparison.md"):
         assert (tmp_path / name).stat().st_size > 0
+
+
+@pytest.mark.parametrize("name, env", [("02_friction_and_wear.ipynb", {"JAXSLED_NB_T_END": "0.6"}),
+                                       ("03_gap_design.ipynb", {"JAXSLED_NB_SMALL": "1"})])
+def test_more_notebooks_run(tmp_path, name, env):
+    nbformat = pytest.importorskip("nbformat")
+    nbclient = pytest.importorskip("nbclient")
+    nb = nbformat.read(ROOT / "notebooks" / name, as_version=4)
+    os.environ.update(env)
+    try:
+        nbclient.NotebookClient(nb, timeout=600, kernel_name="python3",
+                                resources={"metadata": {"path": str(tmp_path)}}).execute()
+    finally:
+        for k in env:
+            os.environ.pop(k)
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
+    assert not [o for o in outputs if o.get("output_type") == "error"]
+
+
+def test_optimise_gap_quick(tmp_path):
+    from experiments import optimise_gap
+
+    optimise_gap.main(["--quick", "--out", str(tmp_path)])
+    written = json.loads((tmp_path / "optimise.json").read_text())
+    for key in ("optimum_gap_mm", "optimum_gap_ci_mm", "sweep_min_gap_mm", "iterations", "wall_s", "sweep_wall_s",
+                "estimator"):
+        assert key in written
+    assert 1.0 <= written["optimum_gap_mm"] <= 3.0
+    assert len(written["sweep"]["mean_g"]) == 5
+    for name in ("sweep.png", "iterations.png", "estimator_validation.png"):
+        assert (tmp_path / name).stat().st_size > 0

@@ -1,0 +1,88 @@
+"""Compare gradient estimators of the expected Mach-5 RMS with respect to the gap: bias and variance per cost.
+
+At each of --gaps-mm, the reference is the central finite difference of the ensemble mean on
+--ref-tracks tracks (common tracks, step --h in u = (gap - 1 mm) / 2 mm). Each estimator runs on
+its own number of tracks (a disjoint seed range from the reference's); the table gives its mean and
+standard error, its bias against the reference (with the combined standard error), its wall time
+(second call, after compile) and its variance per unit cost, SE^2 x wall seconds (the variance an
+estimate costing one second would have). Writes estimators.json and estimators.md to --out.
+
+    python -m experiments.compare_estimators [--out DIR] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from jaxsled import runtime
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", type=Path, default=Path("out/compare_estimators"))
+    p.add_argument("--gaps-mm", type=float, nargs="+", default=[1.5, 1.9, 2.5])
+    p.add_argument("--ref-tracks", type=int, default=128)
+    p.add_argument("--tracks", type=int, default=32, help="tracks per estimate (pathwise: a quarter)")
+    p.add_argument("--h", type=float, default=0.1, help="finite-difference step in u (default 0.1 = 0.2 mm)")
+    p.add_argument("--quick", action="store_true", help="short windows and few tracks (a smoke test)")
+    a = p.parse_args(argv)
+    if not runtime.backend_started():
+        runtime.pin(1)
+    import numpy as np
+
+    import jaxsled
+    from jaxsled import design, montecarlo
+
+    a.out.mkdir(parents=True, exist_ok=True)
+    case = jaxsled.load_case("dang2022")
+    window = montecarlo.Window(duration_s=0.02, settle_s=0.005) if a.quick else montecarlo.Window()
+    n_ref, n = (8, 4) if a.quick else (a.ref_tracks, a.tracks)
+    space = design.Space.build(("gap_m",))
+    ref_seeds = np.arange(5000, 5000 + n_ref)
+    seeds = np.arange(1000, 1000 + n)
+    estimators = {
+        "pathwise (whole window)": (design.pathwise_gradient, {}, max(2, n // 4)),
+        "truncated (2 ms)": (design.truncated_gradient, {"horizon_s": 0.002}, n),
+        "truncated (10 ms)": (design.truncated_gradient, {"horizon_s": 0.010}, n),
+        "smoothed (sigma 0.1, 4 directions)": (design.smoothed_gradient, {"sigma": 0.1, "directions": 4}, n),
+        "finite difference (h 0.1)": (design.fd_gradient, {"h": a.h}, n),
+    }
+    rows = []
+    for g in a.gaps_mm:
+        u = space.to_unit([g * 1e-3])
+        ref = design.fd_gradient(case, space, u, ref_seeds, h=a.h, window=window)
+        print(f"[compare_estimators] gap {g} mm: reference {ref.grad[0]:.2f} +- {ref.se[0]:.2f} g/u "
+              f"({ref.windows} windows)", flush=True)
+        for name, (fn, kw, k) in estimators.items():
+            fn(case, space, u, seeds[:k], window=window, **kw)  # compile
+            t = time.perf_counter()
+            est = fn(case, space, u, seeds[:k], window=window, **kw)
+            wall = time.perf_counter() - t
+            bias = float(est.grad[0] - ref.grad[0])
+            comb = float(np.hypot(est.se[0], ref.se[0]))
+            rows.append(dict(gap_mm=g, estimator=name, tracks=int(k), grad_g_per_u=float(est.grad[0]),
+                             se=float(est.se[0]), reference=float(ref.grad[0]), reference_se=float(ref.se[0]),
+                             bias=bias, bias_in_combined_se=bias / comb if comb > 0 else float("inf"),
+                             wall_s=wall, windows=int(est.windows),
+                             variance_per_cost=float(est.se[0] ** 2 * wall)))
+            print(f"[compare_estimators]   {name}: {est.grad[0]:.4g} +- {est.se[0]:.3g} (bias {bias:+.3g}, "
+                  f"{bias / comb if comb > 0 else float('inf'):+.1f} SE) in {wall:.2f} s", flush=True)
+    (a.out / "estimators.json").write_text(json.dumps(dict(rows=rows, window=dict(
+        duration_s=window.duration_s, settle_s=window.settle_s, vx_m_s=window.vx_m_s),
+        unit="g per unit u, u = (gap - 1 mm) / 2 mm", quick=a.quick), indent=2) + "\n")
+    lines = ["| gap [mm] | estimator | tracks | dJ/du [g] | SE | reference | bias [SE] | wall [s] | SE^2 x wall |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['gap_mm']} | {r['estimator']} | {r['tracks']} | {r['grad_g_per_u']:.4g} | {r['se']:.3g} | "
+                     f"{r['reference']:.3g} +- {r['reference_se']:.2g} | {r['bias_in_combined_se']:+.1f} | "
+                     f"{r['wall_s']:.2f} | {r['variance_per_cost']:.3g} |")
+    (a.out / "estimators.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return rows
+
+
+if __name__ == "__main__":
+    main()

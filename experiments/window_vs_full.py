@@ -1,0 +1,60 @@
+"""Check that the Mach-5 window objective gives the same statistic as whole runs.
+
+At each --gaps-mm: whole 0-9.475 s runs on --full-seeds track seeds, scored by the RMS front a_y
+in the +-25 m/s speed window around 1700 m/s (from the integrated state); and the Monte-Carlo
+window (montecarlo.Window: 0.2 s from rest at 1700 m/s, 0.02 s unscored) on --window-tracks seeds.
+Both ensemble means with standard errors and their difference in combined standard errors.
+Writes window_vs_full.json to --out.
+
+    python -m experiments.window_vs_full [--out DIR] [--gaps-mm 1.5 1.9 2.5] [--full-seeds 8]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from jaxsled import runtime
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", type=Path, default=Path("out/window_vs_full"))
+    p.add_argument("--gaps-mm", type=float, nargs="+", default=[1.5, 1.9, 2.5])
+    p.add_argument("--full-seeds", type=int, default=8)
+    p.add_argument("--window-tracks", type=int, default=64)
+    a = p.parse_args(argv)
+    if not runtime.backend_started():
+        runtime.pin(1)
+    import numpy as np
+
+    import jaxsled
+    from jaxsled import analysis, montecarlo
+
+    a.out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    rows = []
+    for g in a.gaps_mm:
+        full = []
+        for seed in range(a.full_seeds):
+            case = jaxsled.load_case("dang2022", seed=seed).with_gap(g * 1e-3)
+            sol = jaxsled.simulate(case)
+            full.append(float(analysis.rms_by_speed(sol.ts, sol.ys, [1700.0], 25.0)[0]))
+        case = jaxsled.load_case("dang2022").with_gap(g * 1e-3)
+        win = montecarlo.evaluate(case, None, np.arange(1000, 1000 + a.window_tracks))
+        fm, fs = montecarlo.mean_and_se(full)
+        diff = (win.mean_g[0] - fm) / np.hypot(win.se_g[0], fs)
+        rows.append(dict(gap_mm=g, full_rms_g=full, full_mean_g=fm, full_se_g=fs, window_mean_g=float(win.mean_g[0]),
+                         window_se_g=float(win.se_g[0]), difference_in_combined_se=float(diff)))
+        print(f"[window_vs_full] gap {g} mm: whole runs {fm:.1f} +- {fs:.1f} g ({a.full_seeds} seeds), "
+              f"windows {win.mean_g[0]:.1f} +- {win.se_g[0]:.1f} g ({a.window_tracks} tracks): {diff:+.1f} SE",
+              flush=True)
+    out = dict(rows=rows, wall_s=time.perf_counter() - t0)
+    (a.out / "window_vs_full.json").write_text(json.dumps(out, indent=2) + "\n")
+    return out
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,83 @@
+"""Gradient estimators, projection and the optimiser."""
+
+import numpy as np
+import pytest
+
+from jaxsled import design, montecarlo
+
+SHORT = montecarlo.Window(duration_s=0.006, settle_s=0.002)  # short: the pathwise gradient is defined
+
+
+def test_space_round_trip_and_bounds():
+    sp = design.Space.build(("gap_m", "stiffness", "damping"))
+    x = np.array([1.9e-3, 2e10, 2e4])
+    assert np.allclose(np.asarray(sp.to_si(sp.to_unit(x))), x, rtol=1e-12)
+    assert np.allclose(np.asarray(sp.to_si([0.0, 0.0, 0.0])), [1e-3, 5e9, 5e3])
+    with pytest.raises(ValueError, match="unknown design variable 'gap'"):
+        design.Space.build(("gap",))
+    with pytest.raises(ValueError, match="bounds of gap_m"):
+        design.Space.build(("gap_m",), bounds={"gap_m": (2e-3, 1e-3)})
+
+
+def test_projection_keeps_bounds():
+    u = np.asarray(design.project(np.array([-0.5, 0.3, 1.7])))
+    assert np.array_equal(u, [0.0, 0.3, 1.0])
+
+
+def test_pathwise_gradient_matches_finite_difference(paper_case):
+    sp = design.Space.build(("gap_m", "damping"))
+    u = sp.to_unit([1.9e-3, 2e4])
+    seeds = [11, 12]
+    path = design.pathwise_gradient(paper_case, sp, u, seeds, window=SHORT)
+    fd = design.fd_gradient(paper_case, sp, u, seeds, h=1e-5, window=SHORT)
+    assert np.all(np.isfinite(path.grad)) and np.abs(path.grad).max() > 0
+    assert np.allclose(path.grad, fd.grad, rtol=2e-3, atol=1e-3 * np.abs(fd.grad).max())
+
+
+def test_smoothed_estimator_agrees_with_pathwise_on_a_smooth_case(paper_case):
+    sp = design.Space.build(("gap_m", "damping"))
+    u = sp.to_unit([1.9e-3, 2e4])
+    seeds = [11, 12]
+    path = design.pathwise_gradient(paper_case, sp, u, seeds, window=SHORT)
+    sm = design.smoothed_gradient(paper_case, sp, u, seeds, sigma=1e-3, directions=64, window=SHORT)
+    assert np.all(np.abs(sm.grad - path.grad) <= 3 * sm.se + 1e-3 * np.abs(path.grad).max())
+
+
+def test_truncated_equals_pathwise_when_horizon_covers_window(paper_case):
+    sp = design.Space.build(("damping",))
+    u = sp.to_unit([2e4])
+    full = design.pathwise_gradient(paper_case, sp, u, [11], window=SHORT)
+    trunc = design.truncated_gradient(paper_case, sp, u, [11], horizon_s=0.004, window=SHORT)
+    # one segment spans the scored window; only the settling part's sensitivity is cut. The solve
+    # restarts at the end of settling (its step times, hence rounding, differ from one
+    # unbroken solve and chaos amplifies that), so the values agree to about 1e-4, not to 1e-12
+    assert np.sign(trunc.grad) == np.sign(full.grad)
+    assert trunc.objective_g == pytest.approx(full.objective_g, rel=1e-3)
+
+
+def test_minimise_finds_known_minimum_of_noisy_quadratic():
+    rng = np.random.default_rng(0)
+    target = np.array([0.3, 0.8])
+
+    def estimate(u, it):
+        return 2 * (u - target) + rng.normal(0, 0.05, 2), None
+
+    u = design.minimise(estimate, np.array([0.9, 0.1]), iterations=200, learning_rate=0.05)
+    assert np.allclose(u, target, atol=0.03)
+
+
+def test_minimise_stops_at_the_bound():
+    u = design.minimise(lambda u, it: (np.array([1.0]), None), np.array([0.5]), iterations=30, learning_rate=0.1)
+    assert u[0] == 0.0  # a positive slope pushes u down against the lower bound, not beyond
+
+
+def test_optimiser_lowers_the_real_objective(paper_case):
+    sp = design.Space.build(("damping",))
+    seeds = [21, 22, 23]
+    window = montecarlo.Window(duration_s=0.03, settle_s=0.01)
+    hist = design.optimise(paper_case, sp, [0.1], seeds, estimator="finite_difference", iterations=4,
+                           learning_rate=0.2, window=window, log=lambda m: None, h=0.05)
+    start, end = hist[0]["u"], hist[-1]["u"]
+    res = montecarlo.evaluate(paper_case, sp.designs(np.array([start, end])), seeds, window)
+    assert res.mean_g[1] < res.mean_g[0]
+    assert all(0.0 <= h["u"][0] <= 1.0 for h in hist)

@@ -1,0 +1,52 @@
+"""Monte-Carlo evaluator: against a plain loop, common random numbers, design checks."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxsled
+from jaxsled import dynamics, montecarlo, solve
+from jaxsled.loads import G_M_S2
+
+SHORT = montecarlo.Window(duration_s=0.004, settle_s=0.001)  # a few ms: trajectories comparable
+
+
+def test_evaluate_matches_plain_loop(paper_case):
+    seeds = [3, 4, 5]
+    gaps = np.array([1.5e-3, 2.5e-3])
+    res = montecarlo.evaluate(paper_case, {"gap_m": gaps}, seeds, SHORT)
+    tracks = montecarlo.window_tracks(paper_case, SHORT, seeds)
+    loop = np.zeros((2, 3))
+    for i, g in enumerate(gaps):
+        for j in range(3):
+            track = montecarlo.jax.tree.map(lambda a: a[j], tracks)
+            case = montecarlo.eqx.tree_at(lambda c: c.track, paper_case.with_gap(g), track)
+            y0 = dynamics.rest_state(case, 0.0, SHORT.vx_m_s, SHORT.t_s)
+            t0 = SHORT.t_s
+            sol = jaxsled.simulate(case, t0, t0 + SHORT.duration_s, y0=y0,
+                                   save=solve.SaveTimes(jnp.array([t0 + SHORT.settle_s, t0 + SHORT.duration_s])))
+            i2 = np.asarray(sol.ys)[:, dynamics.AY2]
+            loop[i, j] = np.sqrt((i2[1] - i2[0]) / (SHORT.duration_s - SHORT.settle_s)) / G_M_S2
+    assert np.allclose(res.values_g, loop, rtol=1e-9)
+    assert np.allclose(res.mean_g, loop.mean(axis=1), rtol=1e-12)
+    assert np.allclose(res.se_g, loop.std(axis=1, ddof=1) / np.sqrt(3), rtol=1e-9)
+
+
+def test_common_random_numbers(paper_case):
+    res = montecarlo.evaluate(paper_case, {"gap_m": np.array([2e-3, 2e-3]), "damping": np.array([3e4, 3e4])},
+                              [7, 8], SHORT)
+    assert np.array_equal(res.values_g[0], res.values_g[1])  # the same tracks at every design point
+    other = montecarlo.evaluate(paper_case, {"gap_m": np.array([2e-3]), "damping": np.array([3e4])}, [7, 9], SHORT)
+    assert other.values_g[0, 0] == res.values_g[0, 0] and other.values_g[0, 1] != res.values_g[0, 1]
+
+
+@pytest.mark.parametrize("designs, match", [
+    ({"gap": [1e-3]}, "unknown field 'gap'"),
+    ({"gap_m": [1e-3, -1e-3]}, "designs.gap_m: value -0.001"),
+    ({"gap_m": [1e-3, 2e-3], "damping": [1e4]}, "different numbers of design points"),
+    ({"exponent": [0.5]}, "e >= 1"),
+    ({"gap_m": np.ones((2, 2)) * 1e-3}, "expected \\(D,\\) or \\(D, 3\\)"),
+])
+def test_bad_designs_are_rejected(paper_case, designs, match):
+    with pytest.raises(ValueError, match=match):
+        montecarlo.evaluate(paper_case, designs, [0], SHORT)

@@ -47,7 +47,7 @@ def main(argv=None):
         "pathwise (whole window)": (design.pathwise_gradient, {}, max(2, n // 4)),
         "truncated (2 ms)": (design.truncated_gradient, {"horizon_s": 0.002}, n),
         "truncated (10 ms)": (design.truncated_gradient, {"horizon_s": 0.010}, n),
-        "smoothed (sigma 0.1, 4 directions)": (design.smoothed_gradient, {"sigma": 0.1, "directions": 4}, n),
+        "smoothed (sigma 0.2, 4 directions)": (design.smoothed_gradient, {"sigma": 0.2, "directions": 4}, n),
         "finite difference (h 0.1)": (design.fd_gradient, {"h": a.h}, n),
     }
     rows = []

@@ -59,6 +59,9 @@ def main(argv=None):
     p.add_argument("--start-mm", type=float, default=2.8, help="starting gap [mm] (default %(default)s)")
     p.add_argument("--iterations", type=int, default=8, help="optimiser iterations (default %(default)s)")
     p.add_argument("--seed", type=int, default=1000, help="first track seed (default %(default)s)")
+    p.add_argument("--random-search", type=int, default=0, metavar="N",
+                   help="also evaluate N uniform random designs on the optimiser's tracks and compare the best "
+                        "with the optimiser's result (for several --params)")
     a = p.parse_args(argv)
     if a.tracks < 4 or a.gaps < 3:
         p.error(f"--tracks {a.tracks}, --gaps {a.gaps}: expected at least 4 tracks and 3 gaps")
@@ -118,18 +121,24 @@ def main(argv=None):
     log(f"[optimise_gap]   agreement within combined SE at {agree.sum()}/{agree.size} gaps; "
         f"{significant.sum()} significant FD slopes, signs {'agree' if np.all(sign_ok) else 'DISAGREE'}")
 
-    # 3. optimiser: at most half the sweep's windows in all
-    budget = sweep_windows // 2
-    per_iter = max(1, budget // a.iterations)
-    directions = 1
-    opt_tracks = max(2, per_iter // (2 * directions)) if a.estimator == "smoothed" else max(2, per_iter // 2)
-    opt_seeds = seeds[:min(opt_tracks, n_tracks)]
-    u0 = space.to_unit([{"gap_m": a.start_mm * 1e-3}.get(n, float(np.asarray(getattr(case.slippers, n))[0]))
-                        for n in space.names])
-    log(f"[optimise_gap] optimiser: {a.estimator}, {a.iterations} iterations x {len(opt_seeds)} tracks "
-        f"(budget {budget} windows, half the sweep's {sweep_windows}), start {a.start_mm} mm")
+    # 3. optimiser: at most half the sweep's windows (a quarter of the random search's, with --random-search)
+    rs_tracks = 8
+    budget = (a.random_search * rs_tracks) // 4 if a.random_search else sweep_windows // 2
+    directions = 2 if a.estimator == "smoothed" else 1
+    per_sample = 2 * directions if a.estimator == "smoothed" else 2 * len(space.names)
+    opt_tracks = max(2, budget // (a.iterations * per_sample))
+    if a.random_search:
+        opt_tracks = rs_tracks
+        directions = max(1, budget // (a.iterations * 2 * opt_tracks)) if a.estimator == "smoothed" else 1
+    opt_seeds = seeds[:opt_tracks] if opt_tracks <= n_tracks else np.arange(a.seed, a.seed + opt_tracks)
+    start = {"gap_m": a.start_mm * 1e-3}
+    u0 = space.to_unit([start.get(n, float(np.asarray(getattr(case.slippers, n))[0])) for n in space.names])
+    log(f"[optimise_gap] optimiser: {a.estimator}, {a.iterations} iterations x {len(opt_seeds)} tracks"
+        + (f" x {directions} directions" if a.estimator == "smoothed" else "")
+        + f" (budget {budget} windows), start " + ", ".join(f"{n} = {v:.4g}" for n, v in
+                                                             zip(space.names, np.asarray(space.to_si(u0)))))
     t = time.perf_counter()
-    kw = dict(directions=directions, sigma=0.1) if a.estimator == "smoothed" else {}
+    kw = dict(directions=directions, sigma=0.2) if a.estimator == "smoothed" else {}
     history = design.optimise(case, space, u0, opt_seeds, estimator=a.estimator, iterations=a.iterations,
                               window=window, log=log, **kw)
     opt_wall = time.perf_counter() - t
@@ -139,7 +148,25 @@ def main(argv=None):
     optimum = float(tail.mean()) if tail is not None else None
     optimum_ci = (float(np.percentile(tail, 5)), float(np.percentile(tail, 95))) if tail is not None else None
 
+    final_u = np.array(history[-1]["u"])
+    comparison = None
+    if a.random_search:
+        log(f"[optimise_gap] random search: {a.random_search} designs x {len(opt_seeds)} tracks (the optimiser's)")
+        rs_u = np.random.default_rng(a.seed).uniform(size=(a.random_search, len(space.names)))
+        rs = montecarlo.evaluate(case, space.designs(np.vstack([rs_u, final_u])), opt_seeds, window)
+        best = int(np.argmin(rs.mean_g[:-1]))
+        final_j = float(rs.mean_g[-1])
+        comparison = dict(random_designs=a.random_search, tracks=len(opt_seeds),
+                          random_best_g=float(rs.mean_g[best]), random_best_design={k: float(v[0]) for k, v in space.designs(rs_u[best:best + 1]).items()},
+                          optimiser_final_g=final_j, optimiser_final_se_g=float(rs.se_g[-1]),
+                          relative_to_random_best=(final_j - float(rs.mean_g[best])) / float(rs.mean_g[best]),
+                          random_windows=int(a.random_search * len(opt_seeds)), optimiser_windows=opt_windows,
+                          cost_ratio=opt_windows / (a.random_search * len(opt_seeds)))
+        log(f"[optimise_gap]   random best {rs.mean_g[best]:.2f} g, optimiser {final_j:.2f} g "
+            f"({comparison['relative_to_random_best']:+.1%}) at {comparison['cost_ratio']:.2f} of the cost")
+
     result = dict(
+        random_search=comparison,
         optimum_gap_mm=optimum, optimum_gap_ci_mm=optimum_ci,
         optimum_note="mean of the second half of the iterates; interval: their 5-95 % range",
         sweep_min_gap_mm=sweep_min, sweep_min_gap_ci_mm=sweep_ci,

@@ -10,8 +10,9 @@ window's RMS along its trajectory is not the derivative of the expectation. Esti
 - `truncated_gradient`: jax.grad with the state's sensitivity reset every `horizon_s` (truncated
   back-propagation through time): bounded, but biased, because the response of the state
   distribution to the design over longer times is cut away.
-- `smoothed_gradient`: Gaussian smoothing, antithetic pairs u +- sigma eps on common track seeds:
-  an unbiased gradient of the sigma-smoothed objective, from forward windows only.
+- `smoothed_gradient`: Gaussian smoothing, antithetic pairs u +- sigma eps on common track seeds,
+  normalised by least squares over the directions: the gradient of the local linear fit over a
+  random antithetic stencil of radius about sigma, from forward windows only.
 - `fd_gradient`: central differences of the ensemble mean with common tracks (the reference).
 
 Each returns an `Estimate` with the per-sample mean, its standard error and its cost in simulated
@@ -122,19 +123,27 @@ def fd_gradient(case, space, u, seeds, h=0.05, window=Window(), scheme=None, tra
                     time.perf_counter() - t, "finite_difference")
 
 
-def smoothed_gradient(case, space, u, seeds, sigma=0.05, directions=4, key=0, window=Window(), scheme=None,
+def smoothed_gradient(case, space, u, seeds, sigma=0.2, directions=4, key=0, window=Window(), scheme=None,
                       tracks=None):
-    """Antithetic Gaussian smoothing with common tracks: mean of (J(u + s e) - J(u - s e)) e / 2s, e ~ N(0, I).
+    """Antithetic Gaussian smoothing on common tracks, normalised by least squares.
 
-    Samples are (direction, track) pairs; the same directions and tracks at both signs."""
+    Directions e_m ~ N(0, I) (m = 1..directions) are shared by all tracks; each track gives the
+    half-differences d_m = (J(u + sigma e_m) - J(u - sigma e_m)) / (2 sigma), and its gradient is the
+    least-squares solution of E g = d (E the directions as rows). With few directions the plain
+    average of d_m e_m is far off when the sample second moment of e is far from I (for one
+    direction e e^T, not 1); the least-squares form is exact for a linear objective whatever the
+    draw, and the antithetic pairs cancel the even terms. Standard error over tracks."""
     t = time.perf_counter()
     u = np.asarray(u, dtype=float)
+    if directions < u.size:
+        raise ValueError(f"smoothed_gradient: {directions} directions for {u.size} variables; expected at least {u.size}")
     eps = np.random.default_rng(key).standard_normal((directions, u.size))
     pts = np.concatenate([u + sigma * eps, u - sigma * eps])
     res = montecarlo.evaluate(case, space.designs(pts), seeds, window, scheme, tracks)
     plus, minus = res.values_g[:directions], res.values_g[directions:]  # (M, S)
-    per = ((plus - minus) / (2 * sigma))[:, :, None] * eps[:, None, :]  # (M, S, k)
-    g, se = _mean_se(per.reshape(-1, u.size))
+    half = (plus - minus) / (2 * sigma)
+    per_track = np.linalg.lstsq(eps, half, rcond=None)[0].T  # (S, k)
+    g, se = _mean_se(per_track)
     f = 0.5 * (plus + minus).mean(axis=0)  # per-track objective, smoothed
     return Estimate(g, se, float(f.mean()), float(f.std(ddof=1) / np.sqrt(f.size)), res.values_g.size,
                     time.perf_counter() - t, "smoothed")

@@ -1,9 +1,9 @@
 """The paper's two-pass friction-and-wear workflow (Fig. 10) as one call.
 
 Pass 1 runs the case with mu = 0.2 and no wear. From its every-step s(t), v(t) and front-slipper
-F_n(t) come the RMS non-zero pressure and the contact fraction in a +-25 m/s window around each of
-ten speeds (Mach 0.5-5, Fig. 14d), the mu(PV) samples and their fit (Fig. 15), the wear rates of
-the surrogate at those speeds (Fig. 17), w(s) and h(s) (Figs. 18-19). Pass 2 runs the same case with
+F_n(t) come the RMS non-zero pressure and the contact fraction in +-25 m/s speed windows, their
+power-law trends at ten speeds (Mach 0.5-5, Fig. 14d), the mu(PV) samples and their fit (Fig. 15),
+the wear rates of the surrogate at those speeds (Fig. 17), w(s) and h(s) (Figs. 18-19). Pass 2 runs the same case with
 the fitted mu(PV) and the worn gap g0 + h(s) (Fig. 20).
 """
 

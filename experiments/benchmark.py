@@ -6,7 +6,8 @@ paper run, timed on its second call (one process pinned to one core), microsecon
 pinned process per core, half the batch each); and accuracy: the ensemble-mean RMS front a_y
 over 32 seeds with its standard error, against RK4 at dt = 1e-6 s on the same seeds; the wear
 surrogate's cost per speed point and for h(s) of a whole run, and the two-pass workflow against one
-forward run. Timings are medians of --repeats calls after a compile call.
+forward run; the Monte-Carlo evaluator (montecarlo.evaluate, 9 gaps x 32 tracks, one vmap per
+core). Timings are medians of --repeats calls after a compile call.
 Runs whose projected cost exceeds --budget-s are skipped and recorded as such.
 
     python -m experiments.benchmark [--out DIR] [--schemes rk4 symplectic_euler tsit5 kvaerno5]
@@ -59,6 +60,14 @@ def _worker(core, task, queue):
         out = fn()
         return out, time.perf_counter() - t
 
+    if task["kind"] == "grid":
+        gaps = {"gap_m": np.linspace(1e-3, 3e-3, task["designs"])}
+        w = mc.Window()
+        tracks = mc.window_tracks(case, w, task["seeds"])
+        _, first = timed(lambda: mc.evaluate(case, gaps, task["seeds"], w, scheme, tracks))
+        walls = [timed(lambda: mc.evaluate(case, gaps, task["seeds"], w, scheme, tracks))[1] for _ in range(repeats)]
+        queue.put(dict(core=core, first_call_s=first, steady_s=float(np.median(walls))))
+        return
     if task["kind"] == "wear":
         queue.put(dict(core=core, **_wear_costs(case, scheme, repeats)))
         return
@@ -202,6 +211,16 @@ def main(argv=None):
                   flush=True)
         record["schemes"][name] = entry
         (a.out / "benchmark.json").write_text(json.dumps(record, indent=2) + "\n")
+    print("[benchmark] Monte-Carlo evaluator: 9 gaps x 32 tracks (designs x tracks in one vmap per core)", flush=True)
+    seeds = list(range(32))
+    parts = [seeds[k::n_cores] for k in range(n_cores)]
+    res = run_parallel([dict(kind="grid", scheme="symplectic_euler", seeds=p, designs=9, repeats=a.repeats)
+                        for p in parts])
+    steady = max(r["steady_s"] for r in res)
+    record["montecarlo"] = dict(designs=9, tracks=32, processes=len(parts), steady_s=steady,
+                                windows_per_s=9 * 32 / steady, compile_plus_first_s=max(r["first_call_s"] for r in res))
+    print(f"[benchmark]   {record['montecarlo']['windows_per_s']:.1f} windows/s", flush=True)
+    (a.out / "benchmark.json").write_text(json.dumps(record, indent=2) + "\n")
     if not a.no_wear:
         print("[benchmark] wear surrogate and two-pass workflow (default scheme)", flush=True)
         record["wear"] = run_parallel([dict(kind="wear", scheme="symplectic_euler", repeats=a.repeats)])[0]

@@ -5,7 +5,7 @@ sweep's minimum.
 1. Sweep: RMS front a_y over the Mach-5 window (montecarlo.Window: 0.2 s at 1700 m/s from the
    paper run's time 9.2 s, 0.02 s unscored settling) at --gaps gaps over 1.0-3.0 mm and --tracks
    track seeds, the same seeds at every gap; 90 % bootstrap interval of the minimum's location.
-2. Validation: the estimator (default: smoothed) at every sweep gap against the sweep's central
+2. Validation: the estimator (default: central finite differences on common tracks) at every sweep gap against the sweep's central
    finite-difference slope (combined standard errors, sign where the slope is significant).
 3. Optimiser: optax Adam with clipping and box projection, from --start-mm, with progress per
    iteration; its cost is kept to at most half the sweep's, counted in simulated windows.
@@ -55,7 +55,9 @@ def main(argv=None):
     p.add_argument("--quick", action="store_true", help="a smoke test under a minute: 5 gaps, 4 tracks, short windows")
     p.add_argument("--params", nargs="+", default=["gap_m"], help="design variables (default gap_m); also "
                    "stiffness, damping, dmax_m, exponent")
-    p.add_argument("--estimator", default="smoothed", choices=["smoothed", "truncated", "finite_difference"])
+    p.add_argument("--estimator", default="finite_difference", choices=["finite_difference", "smoothed", "truncated"],
+                   help="gradient estimator (default %(default)s: the lowest variance per cost of the unbiased "
+                        "ones, docs/results.md)")
     p.add_argument("--start-mm", type=float, default=2.8, help="starting gap [mm] (default %(default)s)")
     p.add_argument("--iterations", type=int, default=8, help="optimiser iterations (default %(default)s)")
     p.add_argument("--seed", type=int, default=1000, help="first track seed (default %(default)s)")
@@ -111,14 +113,16 @@ def main(argv=None):
     ese = np.array([e.se[0] for e in ests])
     combined = np.sqrt(ese**2 + fd_se**2)
     agree = np.abs(eg - fd_slope) <= combined
+    agree2 = np.abs(eg - fd_slope) <= 2 * combined
     significant = np.abs(fd_slope) > 2 * fd_se
     sign_ok = np.sign(eg[significant]) == np.sign(fd_slope[significant])
     validation = dict(gaps_mm=gaps_mm[1:-1].tolist(), fd_slope_g_per_u=fd_slope.tolist(), fd_se=fd_se.tolist(),
                       estimator_g_per_u=eg.tolist(), estimator_se=ese.tolist(), agree=agree.tolist(),
-                      agree_fraction=float(agree.mean()), fd_significant=significant.tolist(),
+                      agree_fraction=float(agree.mean()), agree_2se_fraction=float(agree2.mean()),
+                      fd_significant=significant.tolist(),
                       sign_agrees_where_significant=bool(np.all(sign_ok)),
                       windows_per_estimate=int(ests[0].windows), unit="g per unit of u, u = (gap - 1 mm) / 2 mm")
-    log(f"[optimise_gap]   agreement within combined SE at {agree.sum()}/{agree.size} gaps; "
+    log(f"[optimise_gap]   agreement within 1 (2) combined SE at {agree.sum()} ({agree2.sum()})/{agree.size} gaps; "
         f"{significant.sum()} significant FD slopes, signs {'agree' if np.all(sign_ok) else 'DISAGREE'}")
 
     # 3. optimiser: at most half the sweep's windows (a quarter of the random search's, with --random-search)

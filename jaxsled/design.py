@@ -109,7 +109,7 @@ def _mean_se(samples):
     return s.mean(axis=0), s.std(axis=0, ddof=1) / np.sqrt(s.shape[0])
 
 
-def fd_gradient(case, space, u, seeds, h=0.05, window=Window(), scheme=None, tracks=None):
+def fd_gradient(case, space, u, seeds, h=0.1, window=Window(), scheme=None, tracks=None):
     """Central finite differences of the ensemble mean, common tracks: (J(u + h e_i) - J(u - h e_i)) / 2h."""
     t = time.perf_counter()
     u = np.asarray(u, dtype=float)
@@ -245,7 +245,7 @@ def minimise(estimate, u0, iterations=8, learning_rate=0.15, clip=1.0, callback=
     return np.asarray(u)
 
 
-def optimise(case, space, u0, seeds, estimator="smoothed", iterations=8, learning_rate=0.15, clip=1.0,
+def optimise(case, space, u0, seeds, estimator="finite_difference", iterations=8, learning_rate=0.15, clip=1.0,
              window=Window(), scheme=None, log=print, **estimator_kw):
     """Minimise the expected window RMS over the box with `minimise` and a gradient estimator.
 

@@ -65,8 +65,8 @@ def main(argv=None):
 
     import jaxsled
     from jaxsled import analysis, montecarlo, plots, validate, wear, workflow
-    from jaxsled.case import DATA_DIR, WearProfile
-    from jaxsled.dynamics import TH, VX, X
+    from jaxsled.case import DATA_DIR
+    from jaxsled.dynamics import TH
     from jaxsled.friction import PVFriction
 
     a.out.mkdir(parents=True, exist_ok=True)
@@ -92,9 +92,8 @@ def main(argv=None):
     log(f"[friction_wear] Mach-5 windows, {n_tracks} seeds, without and with wear")
     window = montecarlo.Window()
     seeds = np.arange(1000, 1000 + n_tracks)
-    reached = ys1[:, VX].max() >= window.vx_m_s
-    s_window = float(np.interp(window.vx_m_s, ys1[:, VX], ys1[:, X])) if reached else float(wr.s_grid_m[-1])
-    shifted = WearProfile.from_table(wr.s_grid_m - s_window, wr.height_m)
+    s_window = workflow.window_position(res.pass1, window.vx_m_s)
+    shifted = wr.profile(origin_m=s_window)
     win1 = montecarlo.window_rms_g(res.case1, window, seeds)
     win2 = montecarlo.window_rms_g(eqx.tree_at(lambda c: c.wear, res.case2, shifted), window, seeds)
     ratio = win2 / win1

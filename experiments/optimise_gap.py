@@ -61,6 +61,9 @@ def main(argv=None):
     p.add_argument("--start-mm", type=float, default=2.8, help="starting gap [mm] (default %(default)s)")
     p.add_argument("--iterations", type=int, default=8, help="optimiser iterations (default %(default)s)")
     p.add_argument("--seed", type=int, default=1000, help="first track seed (default %(default)s)")
+    p.add_argument("--after-wear", action="store_true",
+                   help="design after wear: every window's gap is g0 + h(s) at the window's place in the run "
+                        "(pass 1 and the wear surrogate of the friction-and-wear workflow)")
     p.add_argument("--random-search", type=int, default=0, metavar="N",
                    help="also evaluate N uniform random designs on the optimiser's tracks and compare the best "
                         "with the optimiser's result (for several --params)")
@@ -72,6 +75,7 @@ def main(argv=None):
     if not runtime.backend_started():
         runtime.pin(1)
 
+    import equinox as eqx
     import numpy as np
 
     import jaxsled
@@ -81,6 +85,17 @@ def main(argv=None):
     log = lambda m: print(m, flush=True)  # noqa: E731
     wall0 = time.perf_counter()
     case = jaxsled.load_case("dang2022")
+    worn_at = None
+    if a.after_wear:
+        from jaxsled import wear, workflow
+        from jaxsled.case import DATA_DIR
+
+        log("[optimise_gap] design after wear: pass 1 and the wear surrogate")
+        sur = wear.load_surrogate(DATA_DIR / "dang2022" / "wear.json")
+        profile, s_w, wr = workflow.wear_for_windows(case, sur, 1700.0)
+        case = eqx.tree_at(lambda c: c.wear, case, profile)
+        worn_at = dict(window_position_m=s_w, wear_height_mm=float(np.interp(s_w, wr.s_grid_m, wr.height_m) * 1e3))
+        log(f"[optimise_gap]   window at s = {s_w:.0f} m, wear height there {worn_at['wear_height_mm']:.3f} mm")
     n_gaps, n_tracks = (5, 4) if a.quick else (a.gaps, a.tracks)
     window = montecarlo.Window(duration_s=0.03, settle_s=0.01) if a.quick else montecarlo.Window()
     seeds = np.arange(a.seed, a.seed + n_tracks)
@@ -170,7 +185,7 @@ def main(argv=None):
             f"({comparison['relative_to_random_best']:+.1%}) at {comparison['cost_ratio']:.2f} of the cost")
 
     result = dict(
-        random_search=comparison,
+        random_search=comparison, after_wear=worn_at,
         optimum_gap_mm=optimum, optimum_gap_ci_mm=optimum_ci,
         optimum_note="mean of the second half of the iterates; interval: their 5-95 % range",
         sweep_min_gap_mm=sweep_min, sweep_min_gap_ci_mm=sweep_ci,

@@ -1,8 +1,10 @@
-"""Monte-Carlo windows over track realisations: batched Mach-5 windows and their RMS statistics.
+"""Monte-Carlo over track realisations: the Mach-5 window objective for designs x track seeds.
 
 A window starts at speed vx_m_s at time t_s of the paper run (mass, thrust and aero follow t and
 vx), resting on a freshly synthesised rail segment of its own seed, settles for settle_s (not
 scored), and scores the RMS front-slipper a_y over the rest from the integrated state.
+`evaluate` runs every design point on the same segments (common random numbers) in one compiled
+vmap over designs and tracks; `experiments.window_vs_full` checks the window against whole runs.
 """
 
 from __future__ import annotations
@@ -67,12 +69,6 @@ def apply_design(case, design):
     shape = case.slippers.gap_m.shape
     vals = tuple(jnp.broadcast_to(jnp.asarray(design[k], dtype=jnp.float64), shape) for k in names)
     return eqx.tree_at(lambda c: tuple(getattr(c.slippers, k) for k in names), case, vals)
-
-
-def window_states(case, window, tracks):
-    """Initial states (B, 7): resting on each segment at x = 0 with speed vx_m_s."""
-    return jax.vmap(lambda tr: dynamics.rest_state(eqx.tree_at(lambda c: c.track, case, tr), 0.0, window.vx_m_s,
-                                                    window.t_s))(tracks)
 
 
 def window_rms(case, window, track, scheme, max_steps):

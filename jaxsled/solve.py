@@ -187,39 +187,6 @@ def solve(case, y0, t0_s, t1_s, scheme, save, max_steps, adjoint=None, progress=
 _solve_jit = eqx.filter_jit(solve)
 
 
-def solve_batch(case, tracks, y0s, t0_s, t1_s, scheme, save, max_steps):
-    """`solve` vmapped over track profiles (a batched TrackProfile) and initial states (B, 7)."""
-
-    def one(track, y0):
-        return solve(eqx.tree_at(lambda c: c.track, case, track), y0, t0_s, t1_s, scheme, save, max_steps)
-
-    return jax.vmap(one)(tracks, y0s)
-
-
-solve_batch_jit = eqx.filter_jit(solve_batch)
-
-
-def simulate_batch(case, tracks, y0s, t0_s, t1_s, scheme=None, save=None):
-    """Integrate one case over a batch of tracks and initial states; checked like `simulate`.
-
-    Returns (ts, ys) with a leading batch axis; save defaults to `SaveEnd()`.
-    """
-    scheme = DEFAULT_SCHEME() if scheme is None else scheme
-    save = SaveEnd() if save is None else save
-    if not t1_s > t0_s:
-        raise ValueError(f"simulate_batch: t0_s = {t0_s}, t1_s = {t1_s}; expected t1_s > t0_s")
-    y0s = jnp.asarray(y0s, dtype=jnp.float64)
-    if y0s.ndim != 2 or y0s.shape[1] != STATE_SIZE or y0s.shape[0] != tracks.heights_m.shape[0]:
-        raise ValueError(f"simulate_batch: y0s has shape {y0s.shape}; expected ({tracks.heights_m.shape[0]}, {STATE_SIZE})")
-    t0, t1 = jnp.asarray(t0_s, dtype=jnp.float64), jnp.asarray(t1_s, dtype=jnp.float64)
-    n = scheme.max_steps(t1_s - t0_s)
-    n = n if isinstance(save, SaveSteps) else _bucket(n)
-    ts, ys, result, _ = solve_batch_jit(case, tracks, y0s, t0, t1, scheme, save, n)
-    check_case = eqx.tree_at(lambda c: c.track, case, tracks)
-    check(ts, ys, result, check_case, t1_s, what="batched simulation")
-    return ts, ys
-
-
 def check(ts, ys, result, case, t1_s, what="simulation"):
     """Raise SimulationError for a failed solver result, a non-finite state or leaving the track profile."""
     codes = np.ravel(np.asarray(result._value))

@@ -78,9 +78,29 @@ class WearResult(eqx.Module):
     rate_of_s_m_per_m: np.ndarray
     height_m: np.ndarray
 
-    def profile(self):
-        """The WearProfile h(s) that pass 2 adds to the gap."""
-        return WearProfile.from_table(self.s_grid_m, self.height_m)
+    def profile(self, origin_m=0.0):
+        """The WearProfile h(s) that pass 2 adds to the gap; origin_m moves s = origin_m to x = 0
+        (for a Mach-5 window, whose track segment starts at x = 0, placed at origin_m in the run)."""
+        return WearProfile.from_table(self.s_grid_m - origin_m, self.height_m)
+
+
+def window_position(solution, speed_m_s):
+    """Sliding distance [m] of a whole run where it first reaches speed_m_s (its end if never)."""
+    ys = np.asarray(solution.ys)
+    i = int(np.argmax(ys[:, VX] >= speed_m_s)) if np.any(ys[:, VX] >= speed_m_s) else ys.shape[0] - 1
+    return float(ys[i, X] - ys[0, X])
+
+
+def wear_for_windows(case, surrogate, speed_m_s, scheme=None):
+    """Pass 1 and the wear, then the worn-gap profile placed for a window at speed_m_s (design after wear).
+
+    Returns (WearProfile for the window's track segment, the window's position [m], WearResult)."""
+    case1 = eqx.tree_at(lambda c: (c.friction, c.wear), case, (ConstantFriction(0.2), WearProfile.none()))
+    sol1 = simulate(case1, 0.0, case.t_end_s, scheme=scheme)
+    inputs = pass_one_inputs(sol1, case1, wear_speeds(case.loads.sound_speed_m_s))
+    wr = wear_from_pass_one(sol1, inputs, surrogate)
+    s_w = window_position(sol1, speed_m_s)
+    return wr.profile(origin_m=s_w), s_w, wr
 
 
 def wear_from_pass_one(solution, inputs, surrogate, ds_m=1.0, smooth_width=None):

@@ -133,3 +133,14 @@ def test_load_surrogate_names_missing_field(tmp_path, surrogate):
     (tmp_path / "w.json").write_text(json.dumps(spec))
     with pytest.raises(ValueError, match="slope_rms"):
         wear.load_surrogate(tmp_path / "w.json")
+
+
+def test_worn_profile_placed_at_a_window():
+    from jaxsled import workflow
+
+    s = np.linspace(0.0, 100.0, 101)
+    h = 1e-6 * s
+    wr = workflow.WearResult(np.array([1.0]), np.array([0.0]), s, np.ones_like(s), np.zeros_like(s), h)
+    prof = wr.profile(origin_m=60.0)
+    assert float(prof.height(0.0)) == pytest.approx(6e-5)
+    assert float(prof.height(10.0)) == pytest.approx(7e-5)

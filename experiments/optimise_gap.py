@@ -54,7 +54,7 @@ def main(argv=None):
     p.add_argument("--gaps", type=int, default=9, help="sweep gaps over 1.0-3.0 mm (default %(default)s)")
     p.add_argument("--quick", action="store_true", help="a smoke test under a minute: 5 gaps, 4 tracks, short windows")
     p.add_argument("--params", nargs="+", default=["gap_m"], help="design variables (default gap_m); also "
-                   "stiffness, damping, dmax_m, exponent")
+                   "stiffness, damping, dmax_m, exponent, and per slipper, e.g. gap_m[0] gap_m[2]")
     p.add_argument("--estimator", default="finite_difference", choices=["finite_difference", "smoothed", "truncated"],
                    help="gradient estimator (default %(default)s: the lowest variance per cost of the unbiased "
                         "ones, docs/results.md)")
@@ -99,7 +99,7 @@ def main(argv=None):
     n_gaps, n_tracks = (5, 4) if a.quick else (a.gaps, a.tracks)
     window = montecarlo.Window(duration_s=0.03, settle_s=0.01) if a.quick else montecarlo.Window()
     seeds = np.arange(a.seed, a.seed + n_tracks)
-    space = design.Space.build(a.params)
+    space = design.Space.build(a.params, case=case)
     gaps_mm = np.linspace(1.0, 3.0, n_gaps)
 
     # 1. sweep: every gap on the same tracks
@@ -150,8 +150,7 @@ def main(argv=None):
         opt_tracks = rs_tracks
         directions = max(1, budget // (a.iterations * 2 * opt_tracks)) if a.estimator == "smoothed" else 1
     opt_seeds = seeds[:opt_tracks] if opt_tracks <= n_tracks else np.arange(a.seed, a.seed + opt_tracks)
-    start = {"gap_m": a.start_mm * 1e-3}
-    u0 = space.to_unit([start.get(n, float(np.asarray(getattr(case.slippers, n))[0])) for n in space.names])
+    u0 = space.start(case, gap_m=a.start_mm * 1e-3)
     log(f"[optimise_gap] optimiser: {a.estimator}, {a.iterations} iterations x {len(opt_seeds)} tracks"
         + (f" x {directions} directions" if a.estimator == "smoothed" else "")
         + f" (budget {budget} windows), start " + ", ".join(f"{n} = {v:.4g}" for n, v in
@@ -162,7 +161,12 @@ def main(argv=None):
                               window=window, log=log, **kw)
     opt_wall = time.perf_counter() - t
     opt_windows = int(sum(h.get("windows", 0) for h in history))
-    gaps_path = np.array([h["design"]["gap_m"] * 1e3 for h in history]) if "gap_m" in space.names else None
+    if opt_windows > budget:
+        log(f"[optimise_gap] note: {opt_windows} windows exceed the budget of {budget} (at least 2 tracks and one "
+            "estimate per iteration); raise --tracks or --random-search, or lower --iterations")
+    gap_names = [n for n in space.names if design.split_name(n)[0] == "gap_m"]
+    gaps_path = (np.array([np.mean([h["design"][n] for n in gap_names]) * 1e3 for h in history])
+                 if gap_names else None)  # the common gap, or the mean of per-slipper gaps
     tail = gaps_path[len(gaps_path) // 2:] if gaps_path is not None else None
     optimum = float(tail.mean()) if tail is not None else None
     optimum_ci = (float(np.percentile(tail, 5)), float(np.percentile(tail, 95))) if tail is not None else None
@@ -176,7 +180,9 @@ def main(argv=None):
         best = int(np.argmin(rs.mean_g[:-1]))
         final_j = float(rs.mean_g[-1])
         comparison = dict(random_designs=a.random_search, tracks=len(opt_seeds),
-                          random_best_g=float(rs.mean_g[best]), random_best_design={k: float(v[0]) for k, v in space.designs(rs_u[best:best + 1]).items()},
+                          random_best_g=float(rs.mean_g[best]),
+                          random_best_design={k: np.asarray(v)[0].tolist()
+                                              for k, v in space.designs(rs_u[best:best + 1]).items()},
                           optimiser_final_g=final_j, optimiser_final_se_g=float(rs.se_g[-1]),
                           relative_to_random_best=(final_j - float(rs.mean_g[best])) / float(rs.mean_g[best]),
                           random_windows=int(a.random_search * len(opt_seeds)), optimiser_windows=opt_windows,
@@ -187,7 +193,8 @@ def main(argv=None):
     result = dict(
         random_search=comparison, after_wear=worn_at,
         optimum_gap_mm=optimum, optimum_gap_ci_mm=optimum_ci,
-        optimum_note="mean of the second half of the iterates; interval: their 5-95 % range",
+        optimum_note="mean of the second half of the iterates (of the slippers' mean gap with per-slipper "
+                     "gaps); interval: their 5-95 % range",
         sweep_min_gap_mm=sweep_min, sweep_min_gap_ci_mm=sweep_ci,
         optimum_inside_sweep_ci=bool(optimum is not None and sweep_ci[0] <= optimum <= sweep_ci[1]),
         paper_optimum_gap_mm=PAPER_OPTIMUM_MM,

@@ -42,25 +42,53 @@ DEFAULT_BOUNDS = {  # SI bounds and scaling of each design variable
 }
 
 
+def split_name(name):
+    """('gap_m', None) for a common variable 'gap_m'; ('gap_m', 1) for slipper 1's 'gap_m[1]'."""
+    if name.endswith("]") and "[" in name:
+        field, idx = name[:-1].split("[", 1)
+        if not idx.isdigit():
+            raise ValueError(f"Space: design variable {name!r}; expected field[slipper index], e.g. gap_m[0]")
+        return field, int(idx)
+    return name, None
+
+
 class Space(eqx.Module):
-    """Design variables (names from DESIGN_FIELDS), SI bounds and scaling; u in [0, 1]^k <-> SI values."""
+    """Design variables, SI bounds and scaling; u in [0, 1]^k <-> SI values.
+
+    A name is a field of DESIGN_FIELDS, common to all slippers ('gap_m'), or one slipper's
+    ('gap_m[0]' is the front slipper's gap); slippers not named keep the case's values (`base`)."""
 
     names: tuple = eqx.field(static=True)
     lower: tuple = eqx.field(static=True)
     upper: tuple = eqx.field(static=True)
     log: tuple = eqx.field(static=True)
+    base: tuple = eqx.field(static=True, default=())  # ((field, per-slipper values), ...) for per-slipper names
 
     @classmethod
-    def build(cls, names=("gap_m",), bounds=None):
-        """A Space over `names`; bounds {name: (lower, upper)} in SI override DEFAULT_BOUNDS."""
+    def build(cls, names=("gap_m",), bounds=None, case=None):
+        """A Space over `names`; bounds {name: (lower, upper)} in SI override DEFAULT_BOUNDS; `case`
+        gives the values of slippers that per-slipper names leave out."""
         names = tuple(names)
         if not names:
             raise ValueError("Space: expected at least one design variable")
-        lo, hi, lg = [], [], []
+        if len(set(names)) != len(names):
+            raise ValueError(f"Space: repeated design variables in {names}")
+        lo, hi, lg, base = [], [], [], {}
         for n in names:
-            if n not in DESIGN_FIELDS:
-                raise ValueError(f"Space: unknown design variable {n!r}; expected one of {DESIGN_FIELDS}")
-            a, b, is_log = DEFAULT_BOUNDS[n]
+            field, idx = split_name(n)
+            if field not in DESIGN_FIELDS:
+                raise ValueError(f"Space: unknown design variable {n!r}; expected one of {DESIGN_FIELDS}"
+                                 " (or field[slipper index])")
+            if idx is not None:
+                if case is None:
+                    raise ValueError(f"Space: per-slipper variable {n!r} needs the case (Space.build(..., case=case))")
+                values = tuple(float(v) for v in np.asarray(getattr(case.slippers, field)))
+                if idx >= len(values):
+                    raise ValueError(f"Space: {n!r}: slipper {idx} of {len(values)}; expected an index < {len(values)}")
+                if field in names:
+                    raise ValueError(f"Space: {field!r} is both common and per-slipper in {names}")
+                base[field] = values
+            a, b, is_log = DEFAULT_BOUNDS[field]
             if bounds and n in bounds:
                 a, b = (float(v) for v in bounds[n])
             if not (np.isfinite(a) and np.isfinite(b) and 0 < a < b):
@@ -68,7 +96,7 @@ class Space(eqx.Module):
             lo.append(a)
             hi.append(b)
             lg.append(is_log)
-        return cls(names, tuple(lo), tuple(hi), tuple(lg))
+        return cls(names, tuple(lo), tuple(hi), tuple(lg), tuple(base.items()))
 
     def to_si(self, u):
         """SI values (..., k) of unit-box points u (..., k)."""
@@ -86,10 +114,31 @@ class Space(eqx.Module):
         logu = (np.log(x) - np.log(lo)) / (np.log(hi) - np.log(lo))
         return np.where(np.asarray(self.log), logu, lin)
 
+    def fields(self, x):
+        """{field: (...) common or (..., n_slippers)} from SI values x (..., k) (traceable)."""
+        out, per = {}, {}
+        for i, n in enumerate(self.names):
+            field, idx = split_name(n)
+            if idx is None:
+                out[field] = x[..., i]
+            else:
+                per.setdefault(field, {})[idx] = x[..., i]
+        for field, values in self.base:
+            cols = [per[field].get(j, jnp.full(x.shape[:-1], v)) for j, v in enumerate(values)]
+            out[field] = jnp.stack(cols, axis=-1)
+        return out
+
     def designs(self, u):
-        """{name: (D,)} SI design points for montecarlo.evaluate from unit points u (D, k)."""
-        x = np.asarray(self.to_si(np.atleast_2d(u)))
-        return {n: x[:, i] for i, n in enumerate(self.names)}
+        """SI design points for montecarlo.evaluate from unit points u (D, k)."""
+        return {k: np.asarray(v) for k, v in self.fields(self.to_si(np.atleast_2d(u))).items()}
+
+    def start(self, case, **si):
+        """Unit point of the case's own values, with common overrides by field name (e.g. gap_m=2.8e-3)."""
+        x = []
+        for n in self.names:
+            field, idx = split_name(n)
+            x.append(si[field] if field in si else float(np.asarray(getattr(case.slippers, field))[idx or 0]))
+        return self.to_unit(x)
 
 
 class Estimate(eqx.Module):
@@ -176,7 +225,7 @@ def _window_rms_truncated(case, window, track, scheme, horizon_s):
 
 def _pathwise_objective(case, space, window, tracks, scheme, horizon_s):
     def per_track(u, track):
-        c = montecarlo.apply_design(case, dict(zip(space.names, space.to_si(u))))
+        c = montecarlo.apply_design(case, space.fields(space.to_si(u)))
         if horizon_s is None:
             n = solve._bucket(scheme.max_steps(window.duration_s))
             rms, code = montecarlo.window_rms(c, window, track, scheme, n)

@@ -81,3 +81,17 @@ def test_optimiser_lowers_the_real_objective(paper_case):
     res = montecarlo.evaluate(paper_case, sp.designs(np.array([start, end])), seeds, window)
     assert res.mean_g[1] < res.mean_g[0]
     assert all(0.0 <= h["u"][0] <= 1.0 for h in hist)
+
+
+def test_per_slipper_variables(paper_case):
+    sp = design.Space.build(("gap_m[0]", "gap_m[2]", "damping"), case=paper_case)
+    d = sp.designs(np.array([[0.0, 1.0, 0.5], [0.5, 0.5, 0.5]]))
+    assert d["gap_m"].shape == (2, 3) and d["damping"].shape == (2,)
+    assert np.allclose(d["gap_m"][0], [1e-3, 1.9e-3, 3e-3])  # the middle slipper keeps the case's gap
+    assert np.allclose(sp.start(paper_case, gap_m=2.5e-3)[:2], [0.75, 0.75])
+    est = design.pathwise_gradient(paper_case, sp, sp.start(paper_case), [11], window=SHORT)
+    assert est.grad.shape == (3,) and np.all(np.isfinite(est.grad))
+    for names, kw, match in ((("gap_m[0]",), {}, "needs the case"), (("gap_m", "gap_m[1]"), {"case": paper_case},
+                             "both common and per-slipper"), (("gap_m[5]",), {"case": paper_case}, "slipper 5 of 3")):
+        with pytest.raises(ValueError, match=match):
+            design.Space.build(names, **kw)

@@ -25,7 +25,7 @@ from pathlib import Path
 
 SCHEMES = ("rk4", "symplectic_euler", "tsit5", "kvaerno3", "kvaerno5")
 BATCHES = (1, 32, 128)
-ACCURACY_SEEDS = 32
+ACCURACY_SEEDS = 32  # default; --accuracy-seeds takes one of BATCHES
 
 
 def make_scheme(name):
@@ -159,6 +159,9 @@ def main(argv=None):
     p.add_argument("--budget-s", type=float, default=120.0, help="skip runs projected to take longer (default 120)")
     p.add_argument("--repeats", type=int, default=3, help="timed repeats after the compile call; medians (default 3)")
     p.add_argument("--no-wear", action="store_true", help="skip the wear-surrogate and two-pass costs")
+    p.add_argument("--accuracy-seeds", type=int, default=ACCURACY_SEEDS,
+                   help="seeds of the accuracy comparison (default %(default)s); a number that is not one of the "
+                        "window batches runs as an extra batch")
     a = p.parse_args(argv)
     import numpy as np
 
@@ -168,8 +171,8 @@ def main(argv=None):
                                threads="one process per core, each pinned with sched_setaffinity; "
                                        "XLA default flags; one CPU device per process"),
                   window=dict(t_s=9.2, vx_m_s=1700.0, duration_s=0.2, settle_s=0.02), schemes={})
-    print(f"[benchmark] {n_cores} cores; reference RK4 dt=1e-6 s on {ACCURACY_SEEDS} seeds", flush=True)
-    ref_stats, ref_rms = windows("reference", ACCURACY_SEEDS, n_cores)
+    print(f"[benchmark] {n_cores} cores; reference RK4 dt=1e-6 s on {a.accuracy_seeds} seeds", flush=True)
+    ref_stats, ref_rms = windows("reference", a.accuracy_seeds, n_cores)
     record["reference"] = dict(scheme="rk4(dt=1e-06)", **ref_stats)
     ref_rms = np.array(ref_rms)
     for name in a.schemes:
@@ -187,8 +190,11 @@ def main(argv=None):
             stats, rms = windows(name, batch, n_cores, a.repeats)
             entry["windows"].append(stats)
             print(f"[benchmark]   batch {batch}: {stats['windows_per_s']:.1f} windows/s", flush=True)
-            if batch == ACCURACY_SEEDS:
+            if batch == a.accuracy_seeds:
                 rms32 = np.array(rms)
+        if rms32 is None:
+            print(f"[benchmark]   accuracy batch of {a.accuracy_seeds} seeds", flush=True)
+            rms32 = np.array(windows(name, a.accuracy_seeds, n_cores)[1])
         if rms32 is not None:
             d = rms32 - ref_rms
             mean, ref_mean = float(rms32.mean()), float(ref_rms.mean())

@@ -2,8 +2,9 @@
 
 The objective is J(u) = E_track[RMS front a_y over a Mach-5 window] at the design u, a point of
 the unit box [0, 1]^k mapped to SI design values by a `Space` (linear, or logarithmic for K, c
-and DMAX). The dynamics are chaotic (separation grows like exp(800 t)), so the derivative of one
-window's RMS along its trajectory is not the derivative of the expectation. Estimators here:
+and DMAX). The dynamics are chaotic (pathwise gradients of a 0.2 s window reach 1e11-1e15, see
+docs/results.md), so the derivative of one window's RMS along its trajectory is not the
+derivative of the expectation. Estimators here:
 
 - `pathwise_gradient`: jax.grad through the whole window, averaged over tracks (explodes beyond a
   few ms; exposed so that this can be seen and for short horizons).
@@ -13,7 +14,8 @@ window's RMS along its trajectory is not the derivative of the expectation. Esti
 - `smoothed_gradient`: Gaussian smoothing, antithetic pairs u +- sigma eps on common track seeds,
   normalised by least squares over the directions: the gradient of the local linear fit over a
   random antithetic stencil of radius about sigma, from forward windows only.
-- `fd_gradient`: central differences of the ensemble mean with common tracks (the reference).
+- `fd_gradient`: central differences of the ensemble mean with common tracks (the reference, and
+  the default of `optimise`: the lowest variance per cost of the unbiased estimators measured).
 
 Each returns an `Estimate` with the per-sample mean, its standard error and its cost in simulated
 windows. `optimise` drives optax (Adam, clipped) with an estimator and projects onto the box.
@@ -178,10 +180,10 @@ def smoothed_gradient(case, space, u, seeds, sigma=0.2, directions=4, key=0, win
 
     Directions e_m ~ N(0, I) (m = 1..directions) are shared by all tracks; each track gives the
     half-differences d_m = (J(u + sigma e_m) - J(u - sigma e_m)) / (2 sigma), and its gradient is the
-    least-squares solution of E g = d (E the directions as rows). With few directions the plain
-    average of d_m e_m is far off when the sample second moment of e is far from I (for one
-    direction e e^T, not 1); the least-squares form is exact for a linear objective whatever the
-    draw, and the antithetic pairs cancel the even terms. Standard error over tracks."""
+    least-squares solution of E g = d (E the directions as rows). The plain average of d_m e_m is
+    off by the draw's second moment (sum e e^T / M, far from I for few directions); least squares
+    is exact for a linear objective whatever the draw, and the antithetic pairs cancel the even
+    terms. Standard error over tracks (directions are shared, so it is conditional on the draw)."""
     t = time.perf_counter()
     u = np.asarray(u, dtype=float)
     if directions < u.size:

@@ -156,7 +156,10 @@ class Estimate(eqx.Module):
 
 
 def _mean_se(samples):
-    s = np.asarray(samples)
+    """Mean and standard error over the first axis (SE NaN, without a warning, for one sample)."""
+    s = np.asarray(samples, dtype=float)
+    if s.shape[0] < 2:
+        return s.mean(axis=0), np.full(s.shape[1:], np.nan)
     return s.mean(axis=0), s.std(axis=0, ddof=1) / np.sqrt(s.shape[0])
 
 
@@ -170,7 +173,7 @@ def fd_gradient(case, space, u, seeds, h=0.1, window=Window(), scheme=None, trac
     per_track = (res.values_g[:k] - res.values_g[k:]).T / (2 * h)  # (S, k)
     g, se = _mean_se(per_track)
     f = res.values_g.mean(axis=0)
-    return Estimate(g, se, float(f.mean()), float(f.std(ddof=1) / np.sqrt(f.size)), res.values_g.size,
+    return Estimate(g, se, *(float(x) for x in _mean_se(f)), res.values_g.size,
                     time.perf_counter() - t, "finite_difference")
 
 
@@ -196,7 +199,7 @@ def smoothed_gradient(case, space, u, seeds, sigma=0.2, directions=4, key=0, win
     per_track = np.linalg.lstsq(eps, half, rcond=None)[0].T  # (S, k)
     g, se = _mean_se(per_track)
     f = 0.5 * (plus + minus).mean(axis=0)  # per-track objective, smoothed
-    return Estimate(g, se, float(f.mean()), float(f.std(ddof=1) / np.sqrt(f.size)), res.values_g.size,
+    return Estimate(g, se, *(float(x) for x in _mean_se(f)), res.values_g.size,
                     time.perf_counter() - t, "smoothed")
 
 
@@ -258,7 +261,7 @@ def pathwise_gradient(case, space, u, seeds, window=Window(), scheme=None, track
     g = np.asarray(g)
     gm, gse = _mean_se(g)
     v = np.asarray(vals)
-    return Estimate(gm, gse, float(v.mean()), float(v.std(ddof=1) / np.sqrt(v.size)), int(v.size),
+    return Estimate(gm, gse, *(float(x) for x in _mean_se(v)), int(v.size),
                     time.perf_counter() - t, "pathwise" if horizon_s is None else f"truncated({horizon_s * 1e3:g} ms)")
 
 

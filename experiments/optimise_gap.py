@@ -129,15 +129,20 @@ def main(argv=None):
     combined = np.sqrt(ese**2 + fd_se**2)
     agree = np.abs(eg - fd_slope) <= combined
     agree2 = np.abs(eg - fd_slope) <= 2 * combined
+    agree_sum = np.abs(eg - fd_slope) <= ese + fd_se  # "combined" read as the sum of the two SEs
     significant = np.abs(fd_slope) > 2 * fd_se
     sign_ok = np.sign(eg[significant]) == np.sign(fd_slope[significant])
     validation = dict(gaps_mm=gaps_mm[1:-1].tolist(), fd_slope_g_per_u=fd_slope.tolist(), fd_se=fd_se.tolist(),
                       estimator_g_per_u=eg.tolist(), estimator_se=ese.tolist(), agree=agree.tolist(),
                       agree_fraction=float(agree.mean()), agree_2se_fraction=float(agree2.mean()),
+                      agree_sum_se_fraction=float(agree_sum.mean()),
+                      agree_note="agree: |difference| <= sqrt(SE_est^2 + SE_fd^2); agree_2se: twice that; "
+                                 "agree_sum_se: <= SE_est + SE_fd",
                       fd_significant=significant.tolist(),
                       sign_agrees_where_significant=bool(np.all(sign_ok)),
                       windows_per_estimate=int(ests[0].windows), unit="g per unit of u, u = (gap - 1 mm) / 2 mm")
-    log(f"[optimise_gap]   agreement within 1 (2) combined SE at {agree.sum()} ({agree2.sum()})/{agree.size} gaps; "
+    log(f"[optimise_gap]   agreement within 1 (2) combined SE at {agree.sum()} ({agree2.sum()})/{agree.size} gaps, "
+        f"within the sum of the SEs at {agree_sum.sum()}/{agree.size}; "
         f"{significant.sum()} significant FD slopes, signs {'agree' if np.all(sign_ok) else 'DISAGREE'}")
 
     # 3. optimiser: at most half the sweep's windows (a quarter of the random search's, with --random-search)

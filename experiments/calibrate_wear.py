@@ -23,18 +23,13 @@ def main(argv=None):
     p.add_argument("--dry-run", action="store_true", help="print the calibrated value without writing it")
     a = p.parse_args(argv)
     runtime.pin(1)
-    import equinox as eqx
-
     import jaxsled
     from jaxsled import wear, workflow
     from jaxsled.case import DATA_DIR
-    from jaxsled.friction import ConstantFriction
 
     path = DATA_DIR / "dang2022" / "wear.json"
     sur = wear.load_surrogate(path)
-    case = eqx.tree_at(lambda c: c.friction, jaxsled.load_case("dang2022"), ConstantFriction(0.2))
-    sol = jaxsled.simulate(case, 0.0, case.t_end_s, progress=True)
-    inputs = workflow.pass_one_inputs(sol, case, workflow.wear_speeds(case.loads.sound_speed_m_s))
+    _, sol, inputs = workflow.pass_one(jaxsled.load_case("dang2022"), progress=True)
     wr = workflow.wear_from_pass_one(sol, inputs, sur)
     h_end = float(wr.height_m[-1])
     spacing = sur.spacing_m * h_end / TARGET_M

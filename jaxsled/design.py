@@ -155,14 +155,6 @@ class Estimate(eqx.Module):
     name: str = eqx.field(static=True)
 
 
-def _mean_se(samples):
-    """Mean and standard error over the first axis (SE NaN, without a warning, for one sample)."""
-    s = np.asarray(samples, dtype=float)
-    if s.shape[0] < 2:
-        return s.mean(axis=0), np.full(s.shape[1:], np.nan)
-    return s.mean(axis=0), s.std(axis=0, ddof=1) / np.sqrt(s.shape[0])
-
-
 def fd_gradient(case, space, u, seeds, h=0.1, window=Window(), scheme=None, tracks=None):
     """Central finite differences of the ensemble mean, common tracks: (J(u + h e_i) - J(u - h e_i)) / 2h."""
     t = time.perf_counter()
@@ -171,9 +163,9 @@ def fd_gradient(case, space, u, seeds, h=0.1, window=Window(), scheme=None, trac
     pts = np.concatenate([u + h * np.eye(k), u - h * np.eye(k)])
     res = montecarlo.evaluate(case, space.designs(pts), seeds, window, scheme, tracks)
     per_track = (res.values_g[:k] - res.values_g[k:]).T / (2 * h)  # (S, k)
-    g, se = _mean_se(per_track)
+    g, se = montecarlo.mean_and_se(per_track)
     f = res.values_g.mean(axis=0)
-    return Estimate(g, se, *(float(x) for x in _mean_se(f)), res.values_g.size,
+    return Estimate(g, se, *(float(x) for x in montecarlo.mean_and_se(f)), res.values_g.size,
                     time.perf_counter() - t, "finite_difference")
 
 
@@ -197,17 +189,15 @@ def smoothed_gradient(case, space, u, seeds, sigma=0.2, directions=4, key=0, win
     plus, minus = res.values_g[:directions], res.values_g[directions:]  # (M, S)
     half = (plus - minus) / (2 * sigma)
     per_track = np.linalg.lstsq(eps, half, rcond=None)[0].T  # (S, k)
-    g, se = _mean_se(per_track)
+    g, se = montecarlo.mean_and_se(per_track)
     f = 0.5 * (plus + minus).mean(axis=0)  # per-track objective, smoothed
-    return Estimate(g, se, *(float(x) for x in _mean_se(f)), res.values_g.size,
+    return Estimate(g, se, *(float(x) for x in montecarlo.mean_and_se(f)), res.values_g.size,
                     time.perf_counter() - t, "smoothed")
 
 
 def _window_rms_truncated(case, window, track, scheme, horizon_s):
     """RMS front a_y [m/s^2] of one window whose state sensitivity is reset every horizon_s (traceable)."""
-    c = eqx.tree_at(lambda c: c.track, case, track)
-    y0 = dynamics.rest_state(c, 0.0, window.vx_m_s, window.t_s)
-    t0 = jnp.asarray(window.t_s, dtype=jnp.float64)
+    c, y0, t0 = montecarlo.window_start(case, window, track)
     end = solve.SaveEnd()
     ts = scheme.max_steps(window.settle_s)
     _, ys, r0, _ = solve.solve(c, y0, t0, t0 + window.settle_s, scheme, end, ts)
@@ -259,9 +249,9 @@ def pathwise_gradient(case, space, u, seeds, window=Window(), scheme=None, track
     if np.any(np.asarray(codes) != 0):
         raise solve.SimulationError("pathwise_gradient: a window's solve failed")
     g = np.asarray(g)
-    gm, gse = _mean_se(g)
+    gm, gse = montecarlo.mean_and_se(g)
     v = np.asarray(vals)
-    return Estimate(gm, gse, *(float(x) for x in _mean_se(v)), int(v.size),
+    return Estimate(gm, gse, *(float(x) for x in montecarlo.mean_and_se(v)), int(v.size),
                     time.perf_counter() - t, "pathwise" if horizon_s is None else f"truncated({horizon_s * 1e3:g} ms)")
 
 

@@ -71,11 +71,15 @@ def apply_design(case, design):
     return eqx.tree_at(lambda c: tuple(getattr(c.slippers, k) for k in names), case, vals)
 
 
+def window_start(case, window, track):
+    """The case on one track segment, its initial state (at rest on the rail at x = 0, speed vx_m_s) and t0 [s]."""
+    c = eqx.tree_at(lambda c: c.track, case, track)
+    return c, dynamics.rest_state(c, 0.0, window.vx_m_s, window.t_s), jnp.asarray(window.t_s, dtype=jnp.float64)
+
+
 def window_rms(case, window, track, scheme, max_steps):
     """Traceable RMS front a_y [m/s^2] of one window on one track segment, and the solver result code."""
-    c = eqx.tree_at(lambda c: c.track, case, track)
-    y0 = dynamics.rest_state(c, 0.0, window.vx_m_s, window.t_s)
-    t0 = jnp.asarray(window.t_s, dtype=jnp.float64)
+    c, y0, t0 = window_start(case, window, track)
     t1 = t0 + window.duration_s
     save = solve.SaveTimes(jnp.stack([t0 + window.settle_s, t1]))
     _, ys, result, _ = solve.solve(c, y0, t0, t1, scheme, save, max_steps)
@@ -121,9 +125,8 @@ def evaluate(case, designs=None, seeds=range(32), window=Window(), scheme=None, 
         bad = np.argwhere((codes != 0) | ~np.isfinite(values))[0]
         raise solve.SimulationError(f"montecarlo.evaluate: window failed at design {bad[0]}, seed {seeds[bad[1]]} "
                                     f"(solver code {codes[tuple(bad)]}, value {values[tuple(bad)]})")
-    s = values.shape[1]
-    se = values.std(axis=1, ddof=1) / np.sqrt(s) if s > 1 else np.full(n_designs, np.nan)
-    return MCResult(values, values.mean(axis=1), se, seeds)
+    mean, se = mean_and_se(values, axis=1)
+    return MCResult(values, mean, se, seeds)
 
 
 def window_rms_g(case, window, seeds, scheme=None, tracks=None):
@@ -131,7 +134,9 @@ def window_rms_g(case, window, seeds, scheme=None, tracks=None):
     return evaluate(case, None, seeds, window, scheme, tracks).values_g[0]
 
 
-def mean_and_se(values):
-    """Mean and standard error of the mean of a 1-D sample."""
-    v = np.asarray(values, dtype=float)
-    return float(v.mean()), float(v.std(ddof=1) / np.sqrt(v.size)) if v.size > 1 else float("nan")
+def mean_and_se(values, axis=0):
+    """Mean and standard error of the mean along `axis` (SE NaN, without a warning, for one sample)."""
+    v = np.moveaxis(np.asarray(values, dtype=float), axis, 0)
+    if v.shape[0] < 2:
+        return v.mean(axis=0), np.full(v.shape[1:], np.nan)[()]
+    return v.mean(axis=0), v.std(axis=0, ddof=1) / np.sqrt(v.shape[0])

@@ -38,6 +38,7 @@ thinner zone), not from a notch placed in w(v).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -274,7 +275,8 @@ def load_surrogate(path):
     for key, cls in parts.items():
         if key not in spec:
             raise ValueError(f"{path.name}: missing '{key}'")
-        fields = [f for f in cls.__dataclass_fields__ if f not in spec[key] and f != "ref_rate_1_s"]
+        fields = [f.name for f in dataclasses.fields(cls)
+                  if f.default is dataclasses.MISSING and f.name not in spec[key]]
         if fields:
             raise ValueError(f"{path.name}: '{key}' lacks {fields}")
         kw[key] = cls(**{k: float(v) for k, v in spec[key].items()})

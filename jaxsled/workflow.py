@@ -3,8 +3,8 @@
 Pass 1 runs the case with mu = 0.2 and no wear. From its every-step s(t), v(t) and front-slipper
 F_n(t) come the RMS non-zero pressure and the contact fraction in +-25 m/s speed windows, their
 power-law trends at ten speeds (Mach 0.5-5, Fig. 14d), the mu(PV) samples and their fit (Fig. 15),
-the wear rates of the surrogate at those speeds (Fig. 17), w(s) and h(s) (Figs. 18-19). Pass 2 runs the same case with
-the fitted mu(PV) and the worn gap g0 + h(s) (Fig. 20).
+the wear rates of the surrogate at those speeds (Fig. 17), w(s) and h(s) (Figs. 18-19). Pass 2
+runs the same case with the fitted mu(PV) and the worn gap g0 + h(s) (Fig. 20).
 """
 
 from __future__ import annotations
@@ -91,13 +91,20 @@ def window_position(solution, speed_m_s):
     return float(ys[i, X] - ys[0, X])
 
 
+def pass_one(case, t1_s=None, scheme=None, progress=False):
+    """Pass 1 of Fig. 10: the case with mu = 0.2 and no wear, run 0 -> t1_s (default t_end_s).
+
+    Returns (the pass-1 case, its Solution, its pass_one_inputs at the ten wear speeds)."""
+    case1 = eqx.tree_at(lambda c: (c.friction, c.wear), case, (ConstantFriction(0.2), WearProfile.none()))
+    sol1 = simulate(case1, 0.0, case.t_end_s if t1_s is None else t1_s, scheme=scheme, progress=progress)
+    return case1, sol1, pass_one_inputs(sol1, case1, wear_speeds(case.loads.sound_speed_m_s))
+
+
 def wear_for_windows(case, surrogate, speed_m_s, scheme=None):
     """Pass 1 and the wear, then the worn-gap profile placed for a window at speed_m_s (design after wear).
 
     Returns (WearProfile for the window's track segment, the window's position [m], WearResult)."""
-    case1 = eqx.tree_at(lambda c: (c.friction, c.wear), case, (ConstantFriction(0.2), WearProfile.none()))
-    sol1 = simulate(case1, 0.0, case.t_end_s, scheme=scheme)
-    inputs = pass_one_inputs(sol1, case1, wear_speeds(case.loads.sound_speed_m_s))
+    _, sol1, inputs = pass_one(case, scheme=scheme)
     wr = wear_from_pass_one(sol1, inputs, surrogate)
     s_w = window_position(sol1, speed_m_s)
     return wr.profile(origin_m=s_w), s_w, wr
@@ -135,14 +142,11 @@ def run_two_pass(case, surrogate, mu_samples=None, t1_s=None, scheme=None, progr
     """
     t1 = case.t_end_s if t1_s is None else t1_s
     walls = {}
-    case1 = eqx.tree_at(lambda c: (c.friction, c.wear), case, (ConstantFriction(0.2), WearProfile.none()))
     t0 = time.perf_counter()
     log(f"[two_pass] pass 1: mu = 0.2, no wear, 0 -> {t1} s")
-    sol1 = simulate(case1, 0.0, t1, scheme=scheme, progress=progress)
-    walls["pass1_s"] = time.perf_counter() - t0
+    case1, sol1, inputs = pass_one(case, t1, scheme, progress)
+    walls["pass1_s"] = time.perf_counter() - t0  # includes the pass-1 statistics
     t0 = time.perf_counter()
-    speeds = wear_speeds(case.loads.sound_speed_m_s)
-    inputs = pass_one_inputs(sol1, case1, speeds)
     if mu_samples is None:
         pv = inputs["pv_MPa_m_s"]
         mu_samples = (pv, np.asarray(PVFriction().mu(pv, 1.0)))

@@ -114,12 +114,11 @@ def main(argv=None):
     sweep_min, sweep_ci = bootstrap_minimum(gaps_mm, sweep.values_g)
     sweep_windows = int(sweep.values_g.size)
 
-    # 2. the estimator against the sweep's central finite-difference slopes (per unit of u = gap / 2 mm)
+    # 2. the estimator against the sweep's central finite-difference slopes (per unit of u = (gap - 1 mm) / 2 mm)
     gap_space = design.Space.build(("gap_m",))
-    du = gap_space.to_unit(gaps_mm[2:] * 1e-3)[...] - gap_space.to_unit(gaps_mm[:-2] * 1e-3)
+    du = gap_space.to_unit(gaps_mm[2:] * 1e-3) - gap_space.to_unit(gaps_mm[:-2] * 1e-3)
     fd_per_track = (sweep.values_g[2:] - sweep.values_g[:-2]) / du[:, None]
-    fd_slope = fd_per_track.mean(axis=1)
-    fd_se = fd_per_track.std(axis=1, ddof=1) / np.sqrt(n_tracks)
+    fd_slope, fd_se = montecarlo.mean_and_se(fd_per_track, axis=1)
     log(f"[optimise_gap] validating the {a.estimator} estimator at {n_gaps - 2} interior gaps")
     est_fn = design.ESTIMATORS[a.estimator]
     ests = [est_fn(case, gap_space, gap_space.to_unit([g * 1e-3]), seeds, window=window, tracks=tracks)

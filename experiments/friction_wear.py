@@ -191,7 +191,7 @@ def main(argv=None):
         lines.append(f"| `{k}` | {fmt(v1)} | {fmt(v2)} | {fmt(pw)} | {fmt(pf)} |")
     if a.quick:
         lines.append("\n_Quick run (first 1.2 s only): the targets are defined on the whole 9.475 s run._")
-    lines.append(f"\nTrack seed {a.seed}; scheme {res.pass1.scheme}; wall time {summary['wall_s']:.1f} s.\n")
+    lines.append(f"\nTrack seed {'of the case file' if a.seed is None else a.seed}; scheme {res.pass1.scheme}; wall time {summary['wall_s']:.1f} s.\n")
     md = "\n".join(lines)
     (a.out / "comparison.md").write_text(md)
     print(md)

@@ -3,9 +3,12 @@
 Runs the whole powered phase (0 to 9.475 s, mu = 0.2, no wear) and writes to --out:
 figures in the manner of Figs. 14, 21, 22, 23, 24 and 26, summary.json and comparison.md
 (every target against the paper's value). --quick runs the first 1.2 s only (a smoke test:
-targets past that time are reported as not reached).
+targets past that time are reported as not reached). One run sees one rail realisation, and
+statistics such as the RMS a_y in one speed window scatter by tens of per cent between track
+seeds; --ensemble N adds whole runs on seeds 0..N-1 and reports each target's median and range
+(default 8 on a whole run: the built-in case is calibrated to these medians).
 
-    python -m experiments.reproduce_paper [--out DIR] [--seed N] [--quick]
+    python -m experiments.reproduce_paper [--out DIR] [--seed N] [--quick] [--ensemble N]
 """
 
 from __future__ import annotations
@@ -24,8 +27,14 @@ def main(argv=None):
     p.add_argument("--out", type=Path, default=Path("out/reproduce_paper"), help="output folder (default %(default)s)")
     p.add_argument("--seed", type=int, default=None, help="track seed (default: the case file's)")
     p.add_argument("--quick", action="store_true", help="first 1.2 s only: a smoke test in well under a minute")
+    p.add_argument("--ensemble", type=int, default=None, metavar="N",
+                   help="also run whole runs on track seeds 0..N-1 and report medians and ranges "
+                        "(default 8; 0 with --quick)")
     p.add_argument("--scheme", default=None, help="solver scheme name: rk4, symplectic_euler (default: the package default)")
     a = p.parse_args(argv)
+    a.ensemble = (0 if a.quick else 8) if a.ensemble is None else a.ensemble
+    if a.ensemble == 1 or a.ensemble < 0:
+        p.error(f"--ensemble {a.ensemble}: expected 0 (none) or at least 2 seeds")
     if not runtime.backend_started():
         runtime.pin(1)  # a single integration stream runs fastest on one core (see jaxsled.runtime)
 
@@ -70,13 +79,32 @@ def main(argv=None):
     }
     for name, fig in figs.items():
         fig.savefig(a.out / name, dpi=110)
+    ens_md = ""
+    if a.ensemble:
+        seeds = list(range(a.ensemble))
+        runs = []
+        for s in seeds:
+            t_run = time.perf_counter()
+            c = jaxsled.load_case("dang2022", seed=s)
+            runs.append(analysis.summarise(jaxsled.simulate(c, 0.0, t1, scheme=scheme), c)[0])
+            print(f"[reproduce_paper] ensemble seed {s} ({len(runs)}/{len(seeds)}): RMS a_y at 1700 m/s "
+                  f"{runs[-1]['rms_ay_front_g_at_1700_linear_fit']:.1f} g (fit), max pitch "
+                  f"{runs[-1]['max_abs_pitch_deg']:.4f} deg, {time.perf_counter() - t_run:.1f} s", flush=True)
+        stats = analysis.ensemble_statistics(runs, (*analysis.PAPER_TARGETS, "contact_sign_ratio_above_mach4"))
+        summary["ensemble"] = dict(seeds=seeds, **{k: {q: (None if isinstance(x, float) and not math.isfinite(x) else x)
+                                                            for q, x in st.items()} for k, st in stats.items()})
+        ens_md = ("\n" + analysis.ensemble_markdown(stats, seeds) + "\nDiagnostic: contact sign ratio above Mach 4, median "
+                  f"{stats['contact_sign_ratio_above_mach4']['median']:.3g}.\n")
     summary["wall_s"] = time.perf_counter() - wall0
     (a.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     md = analysis.comparison_markdown({k: (float("nan") if v is None else v) for k, v in summary.items()})
     note = ("\n_Quick run (first 1.2 s only): the targets are defined on the whole 9.475 s run._\n" if a.quick else "")
-    (a.out / "comparison.md").write_text(f"# jaxsled vs Dang et al. (2022)\n\n{md}{note}\n"
-                                         f"Scheme: {sol.scheme}; track seed: {a.seed}; wall time {summary['wall_s']:.1f} s.\n")
-    print(md)
+    diag = (f"\nDiagnostic (not a paper statistic): contact sign ratio over the run above Mach 4 "
+            f"{summary['contact_sign_ratio_above_mach4']:.3g}.\n" if summary.get("contact_sign_ratio_above_mach4") else "")
+    (a.out / "comparison.md").write_text(f"# jaxsled vs Dang et al. (2022)\n\n{md}{note}{diag}\n"
+                                         f"Scheme: {sol.scheme}; track seed: {'of the case file' if a.seed is None else a.seed}; wall time {summary['wall_s']:.1f} s.\n"
+                                         f"{ens_md}")
+    print(md + ens_md)
     print(f"[reproduce_paper] max a_y front {summary['max_abs_ay_front_g']:.1f} g; wrote {a.out}/ in "
           f"{summary['wall_s']:.1f} s", flush=True)
     return summary

@@ -99,6 +99,7 @@ def summarise(solution, case, speed_half_width_m_s=25.0):
     mach5 = (np.abs(vx - 5 * a) <= speed_half_width_m_s)
     contact = np.abs(fn) > CONTACT_THRESHOLD_N
     pos, neg = contact_onsets(fn)
+    fast_pos, fast_neg = contact_onsets(fn[vx >= 4 * a])
     rms1700 = rms_by_speed(ts, ys, [1700.0], speed_half_width_m_s)[0]
     fit_v = np.arange(800.0, 1701.0, 100.0)
     fit_r = rms_by_speed(ts, ys, fit_v, speed_half_width_m_s)
@@ -113,6 +114,7 @@ def summarise(solution, case, speed_half_width_m_s=25.0):
         contact_sign_ratio=float(pos / neg) if neg else float("inf"),
         contact_onsets_positive=pos,
         contact_onsets_negative=neg,
+        contact_sign_ratio_above_mach4=float(fast_pos / fast_neg) if fast_neg else float("nan"),
         rms_ay_front_g_at_1700=float(rms1700),
         rms_ay_front_g_at_1700_linear_fit=rms1700_fit,
         max_abs_ay_front_g=float(np.max(np.abs(out["ay_front_m_s2"])) / G_M_S2),
@@ -150,6 +152,28 @@ def comparison_markdown(summary, targets=PAPER_TARGETS, title="Computation witho
              "|---|---|---|---|---|"]
     for k, ours, paper, rel, crit in comparison_rows(summary, targets):
         lines.append(f"| `{k}` | {ours:.5g} | {paper:.5g} | {rel:+.1%} | {crit} |")
+    return "\n".join(lines) + "\n"
+
+
+def ensemble_statistics(summaries, keys=tuple(PAPER_TARGETS)):
+    """Median, min, max, mean and standard error of each key over whole-run summaries (one per track seed)."""
+    out = {}
+    for k in keys:
+        v = np.array([s[k] for s in summaries], dtype=float)
+        se = float(np.std(v, ddof=1) / np.sqrt(v.size)) if v.size > 1 else float("nan")
+        out[k] = dict(median=float(np.median(v)), min=float(v.min()), max=float(v.max()), mean=float(v.mean()),
+                      se=se, values=v.tolist())
+    return out
+
+
+def ensemble_markdown(stats, seeds, targets=PAPER_TARGETS):
+    """A Markdown table of each target's median and range over track seeds against the paper's value."""
+    lines = [f"## Over {len(seeds)} track seeds ({', '.join(str(s) for s in seeds)})", "",
+             "| quantity | median | min - max | paper | median vs paper | criterion |", "|---|---|---|---|---|---|"]
+    for k, (paper, crit) in targets.items():
+        st = stats[k]
+        lines.append(f"| `{k}` | {st['median']:.5g} | {st['min']:.4g} - {st['max']:.4g} | {paper:.5g} | "
+                     f"{(st['median'] - paper) / paper:+.1%} | {crit} |")
     return "\n".join(lines) + "\n"
 
 

@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_reproduce_paper_quick(tmp_path):
     from experiments import reproduce_paper
 
-    summary = reproduce_paper.main(["--quick", "--out", str(tmp_path)])
+    summary = reproduce_paper.main(["--quick", "--ensemble", "2", "--out", str(tmp_path)])
     written = json.loads((tmp_path / "summary.json").read_text())
     for key in ("total_time_s", "max_displacement_m", "max_velocity_m_s", "max_abs_normal_force_front_N",
                 "rms_nonzero_pressure_mach5_MPa", "contact_sign_ratio", "rms_ay_front_g_at_1700",
@@ -24,6 +24,14 @@ def test_reproduce_paper_quick(tmp_path):
                  "fig24_rms_vs_velocity.png", "fig26_spectrogram.png", "comparison.md"):
         assert (tmp_path / name).stat().st_size > 0
     assert "| `max_velocity_m_s` |" in (tmp_path / "comparison.md").read_text()
+    ens = written["ensemble"]
+    assert ens["seeds"] == [0, 1]
+    v = ens["max_displacement_m"]["values"]
+    assert len(v) == 2 and ens["max_displacement_m"]["median"] == pytest.approx(sum(v) / 2)
+    assert ens["max_displacement_m"]["min"] == min(v) and ens["max_displacement_m"]["max"] == max(v)
+    assert "## Over 2 track seeds (0, 1)" in (tmp_path / "comparison.md").read_text()
+    with pytest.raises(SystemExit):
+        reproduce_paper.main(["--quick", "--ensemble", "1", "--out", str(tmp_path)])
 
 
 def test_notebook_runs(tmp_path):

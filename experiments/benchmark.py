@@ -43,6 +43,21 @@ def make_scheme(name):
     }[name]()
 
 
+def _timed(fn):
+    """fn()'s result and its wall time [s]."""
+    t = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t
+
+
+def _median_time(fn, n):
+    """Median wall time [s] of n calls of fn after one untimed (compile) call."""
+    import numpy as np
+
+    fn()
+    return float(np.median([_timed(fn)[1] for _ in range(n)]))
+
+
 def _worker(core, task, queue):
     os.sched_setaffinity(0, {core})
     import numpy as np
@@ -55,25 +70,20 @@ def _worker(core, task, queue):
     scheme = make_scheme(task["scheme"])
     repeats = task.get("repeats", 1)
 
-    def timed(fn):
-        t = time.perf_counter()
-        out = fn()
-        return out, time.perf_counter() - t
-
     if task["kind"] == "grid":
         gaps = {"gap_m": np.linspace(1e-3, 3e-3, task["designs"])}
         w = mc.Window()
         tracks = mc.window_tracks(case, w, task["seeds"])
-        _, first = timed(lambda: mc.evaluate(case, gaps, task["seeds"], w, scheme, tracks))
-        walls = [timed(lambda: mc.evaluate(case, gaps, task["seeds"], w, scheme, tracks))[1] for _ in range(repeats)]
+        _, first = _timed(lambda: mc.evaluate(case, gaps, task["seeds"], w, scheme, tracks))
+        walls = [_timed(lambda: mc.evaluate(case, gaps, task["seeds"], w, scheme, tracks))[1] for _ in range(repeats)]
         queue.put(dict(core=core, first_call_s=first, steady_s=float(np.median(walls))))
         return
     if task["kind"] == "wear":
         queue.put(dict(core=core, **_wear_costs(case, scheme, repeats)))
         return
     if task["kind"] == "full":
-        sol, first = timed(lambda: jaxsled.simulate(case, scheme=scheme))  # compile and first run
-        walls = [timed(lambda: jaxsled.simulate(case, scheme=scheme))[1] for _ in range(repeats)]
+        sol, first = _timed(lambda: jaxsled.simulate(case, scheme=scheme))  # compile and first run
+        walls = [_timed(lambda: jaxsled.simulate(case, scheme=scheme))[1] for _ in range(repeats)]
         wall = float(np.median(walls))
         steps = int(sol.num_steps)
         queue.put(dict(core=core, compile_s=first - wall, first_call_s=first, wall_s=wall, wall_s_repeats=walls,
@@ -83,8 +93,8 @@ def _worker(core, task, queue):
     seeds = task["seeds"]
     w = mc.Window()
     tracks = mc.window_tracks(case, w, seeds)
-    _, first = timed(lambda: mc.window_rms_g(case, w, seeds, scheme=scheme, tracks=tracks))
-    runs = [timed(lambda: mc.window_rms_g(case, w, seeds, scheme=scheme, tracks=tracks)) for _ in range(repeats)]
+    _, first = _timed(lambda: mc.window_rms_g(case, w, seeds, scheme=scheme, tracks=tracks))
+    runs = [_timed(lambda: mc.window_rms_g(case, w, seeds, scheme=scheme, tracks=tracks)) for _ in range(repeats)]
     steady = float(np.median([r[1] for r in runs]))
     queue.put(dict(core=core, first_call_s=first, steady_s=steady, rms_g=[float(r) for r in runs[0][0]]))
 
@@ -100,22 +110,13 @@ def _wear_costs(case, scheme, repeats):
     sur = wear.load_surrogate(DATA_DIR / "dang2022" / "wear.json")
     quiet = lambda m: None  # noqa: E731
 
-    def median_time(fn, n):
-        fn()
-        ts = []
-        for _ in range(n):
-            t = time.perf_counter()
-            fn()
-            ts.append(time.perf_counter() - t)
-        return float(np.median(ts))
-
     sol = jaxsled.simulate(case, scheme=scheme)
     inputs = workflow.pass_one_inputs(sol, case, workflow.wear_speeds(case.loads.sound_speed_m_s))
     v, p, f = inputs["speeds_m_s"], inputs["rms_nonzero_pressure_MPa"] * 1e6, inputs["contact_fraction"]
-    point = median_time(lambda: np.asarray(wear.wear_rates(sur, v, p, f)), 20) / v.size
-    h_run = median_time(lambda: workflow.wear_from_pass_one(sol, inputs, sur), 5)
-    forward = median_time(lambda: jaxsled.simulate(case, scheme=scheme), repeats)
-    two_pass = median_time(lambda: workflow.run_two_pass(case, sur, scheme=scheme, log=quiet), repeats)
+    point = _median_time(lambda: np.asarray(wear.wear_rates(sur, v, p, f)), 20) / v.size
+    h_run = _median_time(lambda: workflow.wear_from_pass_one(sol, inputs, sur), 5)
+    forward = _median_time(lambda: jaxsled.simulate(case, scheme=scheme), repeats)
+    two_pass = _median_time(lambda: workflow.run_two_pass(case, sur, scheme=scheme, log=quiet), repeats)
     return dict(surrogate_s_per_speed_point=point, surrogate_elements_per_point=sur.n_depth * sur.n_columns,
                 wear_height_whole_run_s=h_run, forward_run_s=forward, two_pass_workflow_s=two_pass,
                 two_pass_over_forward=two_pass / forward,

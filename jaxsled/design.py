@@ -222,7 +222,7 @@ def _pathwise_objective(case, space, window, tracks, scheme, horizon_s):
     def per_track(u, track):
         c = montecarlo.apply_design(case, space.fields(space.to_si(u)))
         if horizon_s is None:
-            n = solve._bucket(scheme.max_steps(window.duration_s))
+            n = solve.bucket_steps(scheme.max_steps(window.duration_s))
             rms, code = montecarlo.window_rms(c, window, track, scheme, n)
         else:
             rms, code = _window_rms_truncated(c, window, track, scheme, horizon_s)

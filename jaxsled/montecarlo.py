@@ -1,7 +1,7 @@
 """Monte-Carlo over track realisations: the Mach-5 window objective for designs x track seeds.
 
 A window starts at speed vx_m_s at time t_s of the paper run (mass, thrust and aero follow t and
-vx), resting on a freshly synthesised rail segment of its own seed, settles for settle_s (not
+vx; `Window.centred` picks both so that the scored part is centred on a target speed), resting on a freshly synthesised rail segment of its own seed, settles for settle_s (not
 scored), and scores the RMS front-slipper a_y over the rest from the integrated state.
 `evaluate` runs every design point on the same segments (common random numbers) in one compiled
 vmap over designs and tracks; `experiments.window_vs_full` checks the window against whole runs.
@@ -20,13 +20,30 @@ from .track import synthesize
 
 
 class Window(eqx.Module):
-    """A scored window: start time t_s [s], speed vx_m_s [m/s], duration_s, unscored settle_s [s]."""
+    """A scored window: start time t_s [s], speed vx_m_s [m/s], duration_s, unscored settle_s [s].
 
-    t_s: float = 9.2
-    vx_m_s: float = 1700.0
+    The defaults are `Window.centred` on the built-in paper run (track seed 0): it passes
+    1661.7 m/s at 9.1781 s, so the scored 0.18 s covers about 1668-1732 m/s, centred on 1700 m/s
+    like the whole run's +-25 m/s window (tests/test_paper_case.py checks this).
+    """
+
+    t_s: float = 9.1781
+    vx_m_s: float = 1661.7
     duration_s: float = 0.2
     settle_s: float = 0.02
     margin_m: float = 20.0
+
+    @classmethod
+    def centred(cls, ts, vx, centre_m_s=1700.0, duration_s=0.2, settle_s=0.02, margin_m=20.0):
+        """The window whose scored part is centred in time on the moment a run's speed vx(ts) [m/s] passes centre_m_s."""
+        ts, vx = np.asarray(ts, dtype=float), np.asarray(vx, dtype=float)
+        if not (vx[0] < centre_m_s < vx.max()):
+            raise ValueError(f"Window.centred: centre_m_s = {centre_m_s}; expected a speed the run passes "
+                             f"({vx[0]:.1f}-{vx.max():.1f} m/s)")
+        i = int(np.argmax(vx >= centre_m_s))  # first sample at or above the centre speed
+        t_mid = float(np.interp(centre_m_s, vx[i - 1:i + 1], ts[i - 1:i + 1]))
+        t0 = t_mid - settle_s - 0.5 * (duration_s - settle_s)
+        return cls(t0, float(np.interp(t0, ts, vx)), duration_s, settle_s, margin_m)
 
 
 def window_tracks(case, window, seeds, ds_m=0.05):
@@ -116,7 +133,7 @@ def evaluate(case, designs=None, seeds=range(32), window=Window(), scheme=None, 
     seeds = np.atleast_1d(np.asarray(seeds))
     tracks = window_tracks(case, window, seeds) if tracks is None else tracks
     scheme = solve.DEFAULT_SCHEME() if scheme is None else scheme
-    n = solve._bucket(scheme.max_steps(window.duration_s))
+    n = solve.bucket_steps(scheme.max_steps(window.duration_s))
     batched = {k: jnp.asarray(v) for k, v in designs.items()}
     rms, codes = _grid(case, window, batched if designs else {"gap_m": jnp.asarray(case.slippers.gap_m)[None]},
                        tracks, scheme, n)

@@ -219,7 +219,7 @@ def check(ts, ys, result, case, t1_s, what="simulation"):
         raise SimulationError(f"{what}: the sled left the rail (|y| = {lift_off:.3f} m > {bound:.3f} m)")
 
 
-def _bucket(n):
+def bucket_steps(n):
     """n rounded up to a power of two (max_steps is static; only SaveSteps buffers scale with it)."""
     return 1 << max(int(n) - 1, 1).bit_length()
 
@@ -243,7 +243,7 @@ def simulate(case, t0_s=0.0, t1_s=None, y0=None, scheme=None, save=None, adjoint
         raise ValueError(f"simulate: y0 has shape {y0.shape}; expected ({STATE_SIZE},)")
     n = scheme.max_steps(t1_s - t0_s) if max_steps is None else int(max_steps)
     if max_steps is None and not isinstance(save, SaveSteps):
-        n = _bucket(n)  # spans of similar length share one compiled solve
+        n = bucket_steps(n)  # spans of similar length share one compiled solve
     # times as arrays, so a new span reuses the compiled solve (max_steps stays static: it sizes buffers)
     t0, t1 = jnp.asarray(t0_s, dtype=jnp.float64), jnp.asarray(t1_s, dtype=jnp.float64)
     ts, ys, result, nsteps = _solve_jit(case, y0, t0, t1, scheme, save, n, adjoint, progress)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import jaxsled
-from jaxsled import analysis
+from jaxsled import analysis, montecarlo
 
 
 @pytest.mark.slow
@@ -17,3 +17,10 @@ def test_whole_run_longitudinal_targets(paper_case):
     ts, ys = np.asarray(sol.ts), np.asarray(sol.ys)
     rms = analysis.rms_by_speed(ts, ys, [400.0, 800.0, 1200.0, 1600.0], 50.0)
     assert np.all(np.diff(rms) > 0), rms  # RMS a_y rises with speed (Fig. 24)
+
+
+@pytest.mark.slow
+def test_default_window_is_centred_on_1700_in_the_paper_run(paper_case):
+    sol = jaxsled.simulate(paper_case, save=jaxsled.solve.SaveTimes(np.linspace(8.5, 9.475, 3901)))
+    w, d = montecarlo.Window.centred(sol.ts, np.asarray(sol.ys)[:, 1]), montecarlo.Window()
+    assert w.t_s == pytest.approx(d.t_s, abs=2e-3) and w.vx_m_s == pytest.approx(d.vx_m_s, abs=1.0)

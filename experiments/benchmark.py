@@ -2,7 +2,7 @@
 
 For each scheme: compile time (first call less the second) and wall time of the whole 9.475 s
 paper run, timed on its second call (one process pinned to one core), microseconds per step, steps taken; windows per second for batches of 1, 32 and
-128 Mach-5 windows (0.2 s each at 1700 m/s, different track seeds) spread over both cores (one
+128 Mach-5 windows (montecarlo.Window(): 0.2 s centred on 1700 m/s, different track seeds) spread over both cores (one
 pinned process per core, half the batch each); and accuracy: the ensemble-mean RMS front a_y
 over 32 seeds with its standard error, against RK4 at dt = 1e-6 s on the same seeds; the wear
 surrogate's cost per speed point and for h(s) of a whole run, and the two-pass workflow against one
@@ -168,10 +168,13 @@ def main(argv=None):
 
     a.out.mkdir(parents=True, exist_ok=True)
     n_cores = len(os.sched_getaffinity(0))
+    from jaxsled.montecarlo import Window
+
+    w = Window()
     record = dict(machine=dict(platform=platform.platform(), processor=platform.processor(), cores=n_cores,
                                threads="one process per core, each pinned with sched_setaffinity; "
                                        "XLA default flags; one CPU device per process"),
-                  window=dict(t_s=9.2, vx_m_s=1700.0, duration_s=0.2, settle_s=0.02), schemes={})
+                  window={k: getattr(w, k) for k in ("t_s", "vx_m_s", "duration_s", "settle_s")}, schemes={})
     print(f"[benchmark] {n_cores} cores; reference RK4 dt=1e-6 s on {a.accuracy_seeds} seeds", flush=True)
     ref_stats, ref_rms = windows("reference", a.accuracy_seeds, n_cores)
     record["reference"] = dict(scheme="rk4(dt=1e-06)", **ref_stats)

@@ -2,8 +2,8 @@
 validation of the gradient estimator on it, and an optax optimisation from a start away from the
 sweep's minimum.
 
-1. Sweep: RMS front a_y over the Mach-5 window (montecarlo.Window: 0.2 s at 1700 m/s from the
-   paper run's time 9.2 s, 0.02 s unscored settling) at --gaps gaps over 1.0-3.0 mm and --tracks
+1. Sweep: RMS front a_y over the Mach-5 window (montecarlo.Window: 0.2 s centred on 1700 m/s in
+   the paper run, 0.02 s unscored settling) at --gaps gaps over 1.0-3.0 mm and --tracks
    track seeds, the same seeds at every gap; 90 % bootstrap interval of the minimum's location.
 2. Validation: the estimator (default: central finite differences on common tracks) at every sweep gap against the sweep's central
    finite-difference slope (combined standard errors, sign where the slope is significant).
@@ -86,18 +86,18 @@ def main(argv=None):
     wall0 = time.perf_counter()
     case = jaxsled.load_case("dang2022")
     worn_at = None
+    window = montecarlo.Window(duration_s=0.03, settle_s=0.01) if a.quick else montecarlo.Window()
     if a.after_wear:
         from jaxsled import wear, workflow
         from jaxsled.case import DATA_DIR
 
         log("[optimise_gap] design after wear: pass 1 and the wear surrogate")
         sur = wear.load_surrogate(DATA_DIR / "dang2022" / "wear.json")
-        profile, s_w, wr = workflow.wear_for_windows(case, sur, 1700.0)
+        profile, s_w, wr = workflow.wear_for_windows(case, sur, window.vx_m_s)  # h at the window's start
         case = eqx.tree_at(lambda c: c.wear, case, profile)
         worn_at = dict(window_position_m=s_w, wear_height_mm=float(np.interp(s_w, wr.s_grid_m, wr.height_m) * 1e3))
         log(f"[optimise_gap]   window at s = {s_w:.0f} m, wear height there {worn_at['wear_height_mm']:.3f} mm")
     n_gaps, n_tracks = (5, 4) if a.quick else (a.gaps, a.tracks)
-    window = montecarlo.Window(duration_s=0.03, settle_s=0.01) if a.quick else montecarlo.Window()
     seeds = np.arange(a.seed, a.seed + n_tracks)
     space = design.Space.build(a.params, case=case)
     gaps_mm = np.linspace(1.0, 3.0, n_gaps)

@@ -45,7 +45,7 @@ def main(argv=None):
 
     a.out.mkdir(parents=True, exist_ok=True)
     wall0 = time.perf_counter()
-    print(f"[reproduce_paper] loading the built-in case 'dang2022' (seed {a.seed})", flush=True)
+    print(f"[reproduce_paper] loading the built-in case 'dang2022' (track seed {'of the case file' if a.seed is None else a.seed})", flush=True)
     case = jaxsled.load_case("dang2022", seed=a.seed)
     t1 = 1.2 if a.quick else case.t_end_s
     scheme = {None: None, "rk4": solve.rk4(), "symplectic_euler": solve.symplectic_euler()}[a.scheme]

@@ -5,8 +5,10 @@ sweep's minimum.
 1. Sweep: RMS front a_y over the Mach-5 window (montecarlo.Window: 0.2 s centred on 1700 m/s in
    the paper run, 0.02 s unscored settling) at --gaps gaps over 1.0-3.0 mm and --tracks
    track seeds, the same seeds at every gap; 90 % bootstrap interval of the minimum's location.
-2. Validation: the estimator (default: central finite differences on common tracks) at every sweep gap against the sweep's central
-   finite-difference slope (combined standard errors, sign where the slope is significant).
+2. Validation: the estimator (default: central finite differences on common tracks) at every
+   interior sweep gap against the sweep's central finite-difference slope (combined standard
+   errors, sign where the slope is significant), on tracks independent of the sweep's
+   (`validation`) and on the sweep's own tracks (`validation_common_tracks`).
 3. Optimiser: optax Adam with clipping and box projection, from --start-mm, with progress per
    iteration; its cost is kept to at most half the sweep's, counted in simulated windows.
 
@@ -121,28 +123,35 @@ def main(argv=None):
     fd_slope, fd_se = montecarlo.mean_and_se(fd_per_track, axis=1)
     log(f"[optimise_gap] validating the {a.estimator} estimator at {n_gaps - 2} interior gaps")
     est_fn = design.ESTIMATORS[a.estimator]
-    ests = [est_fn(case, gap_space, gap_space.to_unit([g * 1e-3]), seeds, window=window, tracks=tracks)
-            for g in gaps_mm[1:-1]]
-    eg = np.array([e.grad[0] for e in ests])
-    ese = np.array([e.se[0] for e in ests])
-    combined = np.sqrt(ese**2 + fd_se**2)
-    agree = np.abs(eg - fd_slope) <= combined
-    agree2 = np.abs(eg - fd_slope) <= 2 * combined
-    agree_sum = np.abs(eg - fd_slope) <= ese + fd_se  # "combined" read as the sum of the two SEs
-    significant = np.abs(fd_slope) > 2 * fd_se
-    sign_ok = np.sign(eg[significant]) == np.sign(fd_slope[significant])
-    validation = dict(gaps_mm=gaps_mm[1:-1].tolist(), fd_slope_g_per_u=fd_slope.tolist(), fd_se=fd_se.tolist(),
-                      estimator_g_per_u=eg.tolist(), estimator_se=ese.tolist(), agree=agree.tolist(),
-                      agree_fraction=float(agree.mean()), agree_2se_fraction=float(agree2.mean()),
-                      agree_sum_se_fraction=float(agree_sum.mean()),
-                      agree_note="agree: |difference| <= sqrt(SE_est^2 + SE_fd^2); agree_2se: twice that; "
-                                 "agree_sum_se: <= SE_est + SE_fd",
-                      fd_significant=significant.tolist(),
-                      sign_agrees_where_significant=bool(np.all(sign_ok)),
-                      windows_per_estimate=int(ests[0].windows), unit="g per unit of u, u = (gap - 1 mm) / 2 mm")
-    log(f"[optimise_gap]   agreement within 1 (2) combined SE at {agree.sum()} ({agree2.sum()})/{agree.size} gaps, "
-        f"within the sum of the SEs at {agree_sum.sum()}/{agree.size}; "
-        f"{significant.sum()} significant FD slopes, signs {'agree' if np.all(sign_ok) else 'DISAGREE'}")
+
+    def validate(val_seeds, val_tracks, note):
+        """The estimator at the interior sweep gaps on the given tracks against the sweep's slopes."""
+        ests = [est_fn(case, gap_space, gap_space.to_unit([g * 1e-3]), val_seeds, window=window, tracks=val_tracks)
+                for g in gaps_mm[1:-1]]
+        eg, ese = np.array([e.grad[0] for e in ests]), np.array([e.se[0] for e in ests])
+        gap_z = np.abs(eg - fd_slope) / np.sqrt(ese**2 + fd_se**2)
+        agree_sum = np.abs(eg - fd_slope) <= ese + fd_se  # "combined" read as the sum of the two SEs
+        significant = np.abs(fd_slope) > 2 * fd_se
+        sign_ok = bool(np.all(np.sign(eg[significant]) == np.sign(fd_slope[significant])))
+        log(f"[optimise_gap]   {note}: within 1 (2) combined SE at {np.sum(gap_z <= 1)} ({np.sum(gap_z <= 2)})/"
+            f"{gap_z.size} gaps, within the sum of the SEs at {agree_sum.sum()}/{gap_z.size}; largest "
+            f"{gap_z.max():.2f} SE; {significant.sum()} significant FD slopes, signs {'agree' if sign_ok else 'DISAGREE'}")
+        return dict(gaps_mm=gaps_mm[1:-1].tolist(), fd_slope_g_per_u=fd_slope.tolist(), fd_se=fd_se.tolist(),
+                    estimator_g_per_u=eg.tolist(), estimator_se=ese.tolist(), difference_in_combined_se=gap_z.tolist(),
+                    agree=(gap_z <= 1).tolist(), agree_fraction=float(np.mean(gap_z <= 1)),
+                    agree_2se_fraction=float(np.mean(gap_z <= 2)), agree_sum_se_fraction=float(agree_sum.mean()),
+                    agree_note=note + "; agree: |difference| <= sqrt(SE_est^2 + SE_fd^2); agree_2se: twice that; "
+                                      "agree_sum_se: <= SE_est + SE_fd",
+                    estimator_seeds=[int(val_seeds[0]), int(val_seeds[-1])], fd_significant=significant.tolist(),
+                    sign_agrees_where_significant=sign_ok, windows_per_estimate=int(ests[0].windows),
+                    unit="g per unit of u, u = (gap - 1 mm) / 2 mm")
+
+    # independent tracks: the quadrature sum is then the SE of the difference; the sweep's own tracks
+    # (common random numbers) correlate the two, and the quadrature sum overstates that SE
+    val_seeds = seeds + n_tracks
+    validation = validate(val_seeds, montecarlo.window_tracks(case, window, val_seeds), "independent tracks")
+    validation_common = validate(seeds, tracks, "the sweep's tracks")
+    eg, ese = np.array(validation["estimator_g_per_u"]), np.array(validation["estimator_se"])
 
     # 3. optimiser: at most half the sweep's windows (a quarter of the random search's, with --random-search)
     rs_tracks = 8
@@ -219,7 +228,7 @@ def main(argv=None):
         wall_s=None, sweep_wall_s=sweep_wall, optimiser_wall_s=opt_wall,
         sweep=dict(gaps_mm=gaps_mm.tolist(), mean_g=sweep.mean_g.tolist(), se_g=sweep.se_g.tolist(),
                    seeds=seeds.tolist(), values_g=sweep.values_g.tolist()),
-        validation=validation, history=history,
+        validation=validation, validation_common_tracks=validation_common, history=history,
         window=dict(t_s=window.t_s, vx_m_s=window.vx_m_s, duration_s=window.duration_s, settle_s=window.settle_s),
         quick=a.quick,
     )

@@ -93,5 +93,10 @@ def test_optimise_gap_quick(tmp_path):
         assert key in written
     assert 1.0 <= written["optimum_gap_mm"] <= 3.0
     assert len(written["sweep"]["mean_g"]) == 5
+    for key in ("validation", "validation_common_tracks"):
+        v = written[key]
+        assert len(v["estimator_g_per_u"]) == 3 and v["agree_fraction"] == pytest.approx(
+            sum(z <= 1 for z in v["difference_in_combined_se"]) / 3)
+    assert written["validation"]["estimator_seeds"][0] > written["validation_common_tracks"]["estimator_seeds"][-1]
     for name in ("sweep.png", "iterations.png", "estimator_validation.png"):
         assert (tmp_path / name).stat().st_size > 0

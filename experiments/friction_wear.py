@@ -4,7 +4,8 @@ Pass 1 (mu = 0.2, no wear) gives s(t), v(t), F_n(t); from them the RMS non-zero 
 velocity (Fig. 14d), mu(PV) samples and their fit (Fig. 15), wear rates at ten speeds (Fig. 17),
 w(s) (Fig. 18), h(s) (Fig. 19) and the worn gap (Fig. 20). Pass 2 runs with mu(PV) and the worn
 gap. Both passes side by side: Table 2, pitch (Fig. 22), a_y (Fig. 23), RMS a_y against velocity
-(Fig. 24), plus an ensemble of Mach-5 windows (--tracks seeds, same seeds in both) for the ratio
+(Fig. 24), plus an ensemble of Mach-5 windows (--tracks seeds, the same in every variant) for the ratio
+and for each change alone (the worn gap with mu = 0.2; mu(PV) at the initial gap)
 of the RMS with and without wear. Writes figures, summary.json and comparison.md to --out.
 
     python -m experiments.friction_wear [--out DIR] [--seed N] [--quick] [--tracks N] [--mu-samples CSV]
@@ -47,12 +48,20 @@ def _met(key, ours, paper):
     return abs(ours - paper) / paper <= tol
 
 
+def ratio_of_means(a, b):
+    """mean(a) / mean(b) of paired samples, with its delta-method standard error."""
+    import numpy as np
+
+    r = float(np.mean(a) / np.mean(b))
+    return r, float(np.std(a / np.mean(b) - r * b / np.mean(b), ddof=1) / np.sqrt(len(a)))
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, default=Path("out/friction_wear"), help="output folder (default %(default)s)")
     p.add_argument("--seed", type=int, default=None, help="track seed of the whole runs (default: the case file's)")
     p.add_argument("--quick", action="store_true", help="first 1.2 s only and 4 window tracks: a smoke test")
-    p.add_argument("--tracks", type=int, default=32, help="window seeds for the ensemble ratio (default %(default)s)")
+    p.add_argument("--tracks", type=int, default=64, help="window seeds for the ensemble ratio (default %(default)s)")
     p.add_argument("--mu-samples", type=Path, default=None, help="CSV (pv_MPa_m_s, mu) of friction samples to fit")
     a = p.parse_args(argv)
     if a.tracks < 2:
@@ -65,7 +74,7 @@ def main(argv=None):
 
     import jaxsled
     from jaxsled import analysis, montecarlo, plots, validate, wear, workflow
-    from jaxsled.case import DATA_DIR
+    from jaxsled.case import DATA_DIR, WearProfile
     from jaxsled.dynamics import TH
     from jaxsled.friction import PVFriction
 
@@ -94,14 +103,22 @@ def main(argv=None):
     seeds = np.arange(1000, 1000 + n_tracks)
     s_window = workflow.window_position(res.pass1, window.vx_m_s)
     shifted = wr.profile(origin_m=s_window)
-    win1 = montecarlo.window_rms_g(res.case1, window, seeds)
-    win2 = montecarlo.window_rms_g(eqx.tree_at(lambda c: c.wear, res.case2, shifted), window, seeds)
+    tracks = montecarlo.window_tracks(res.case1, window, seeds)
+    with_wear = lambda c: eqx.tree_at(lambda c: c.wear, c, shifted)  # noqa: E731
+    win1 = montecarlo.window_rms_g(res.case1, window, seeds, tracks=tracks)
+    win2 = montecarlo.window_rms_g(with_wear(res.case2), window, seeds, tracks=tracks)
+    # each change alone: the worn gap with mu = 0.2, and mu(PV) at the initial gap
+    win_gap = montecarlo.window_rms_g(with_wear(res.case1), window, seeds, tracks=tracks)
+    win_mu = montecarlo.window_rms_g(eqx.tree_at(lambda c: c.wear, res.case2, WearProfile.none()), window, seeds,
+                                     tracks=tracks)
     ratio = win2 / win1
     m1, se1 = montecarlo.mean_and_se(win1)
     m2, se2 = montecarlo.mean_and_se(win2)
-    # ratio of means, with a delta-method standard error from the paired samples
-    r_mean = m2 / m1
-    r_se = float(np.std(win2 / m1 - r_mean * win1 / m1, ddof=1) / np.sqrt(n_tracks))
+    r_mean, r_se = ratio_of_means(win2, win1)
+    decomposition = {"worn_gap_only": ratio_of_means(win_gap, win1), "mu_pv_only": ratio_of_means(win_mu, win1)}
+    log(f"[friction_wear]   ratio with / without {r_mean:.3f} +- {r_se:.3f}; worn gap alone "
+        f"{decomposition['worn_gap_only'][0]:.3f} +- {decomposition['worn_gap_only'][1]:.3f}, mu(PV) alone "
+        f"{decomposition['mu_pv_only'][0]:.3f} +- {decomposition['mu_pv_only'][1]:.3f}")
 
     centres1, pitch1, slope1 = analysis.pitch_amplitude_trend(ts1, ys1[:, TH])
     centres2, pitch2, slope2 = analysis.pitch_amplitude_trend(ts2, ys2[:, TH])
@@ -134,7 +151,9 @@ def main(argv=None):
         mach5_windows=dict(seeds=seeds.tolist(), window_position_m=s_window,
                            worn_gap_mm=float((case.slippers.gap_m[0] + np.interp(s_window, wr.s_grid_m, wr.height_m)) * 1e3),
                            rms_g_without=win1.tolist(), rms_g_with=win2.tolist(), mean_without_g=m1, se_without_g=se1,
-                           mean_with_g=m2, se_with_g=se2, per_seed_ratio_mean=float(ratio.mean())),
+                           mean_with_g=m2, se_with_g=se2, per_seed_ratio_mean=float(ratio.mean()),
+                           ratio_decomposition=decomposition, rms_g_worn_gap_only=win_gap.tolist(),
+                           rms_g_mu_pv_only=win_mu.tolist()),
         rms_ratio_mach5_ensemble=r_mean, rms_ratio_mach5_ensemble_se=r_se,
         pass2_max_displacement_m=s2["max_displacement_m"], pass2_max_velocity_m_s=s2["max_velocity_m_s"],
         pass2_rms_ay_front_g_at_1700_linear_fit=s2["rms_ay_front_g_at_1700_linear_fit"],
@@ -189,6 +208,11 @@ def main(argv=None):
         v1, v2 = summary["pass1"][k], summary["pass2"][k]
         fmt = lambda x: "n/a" if x is None else f"{x:.5g}"  # noqa: E731
         lines.append(f"| `{k}` | {fmt(v1)} | {fmt(v2)} | {fmt(pw)} | {fmt(pf)} |")
+    dec = summary["mach5_windows"]["ratio_decomposition"]
+    lines.append(f"\nMach-5 windows ({n_tracks} seeds): ratio with / without friction and wear "
+                 f"{summary['rms_ratio_mach5_ensemble']:.3f}; the worn gap alone (mu = 0.2) "
+                 f"{dec['worn_gap_only'][0]:.3f} +- {dec['worn_gap_only'][1]:.3f}; mu(PV) alone (initial gap) "
+                 f"{dec['mu_pv_only'][0]:.3f} +- {dec['mu_pv_only'][1]:.3f}.")
     if a.quick:
         lines.append("\n_Quick run (first 1.2 s only): the targets are defined on the whole 9.475 s run._")
     lines.append(f"\nTrack seed {'of the case file' if a.seed is None else a.seed}; scheme {res.pass1.scheme}; wall time {summary['wall_s']:.1f} s.\n")

@@ -50,3 +50,12 @@ def test_common_random_numbers(paper_case):
 def test_bad_designs_are_rejected(paper_case, designs, match):
     with pytest.raises(ValueError, match=match):
         montecarlo.evaluate(paper_case, designs, [0], SHORT)
+
+
+def test_window_centred_on_a_target_speed():
+    ts = np.linspace(0.0, 10.0, 101)
+    vx = 100.0 * ts  # uniform acceleration: the centre speed 500 m/s is passed at 5 s
+    w = montecarlo.Window.centred(ts, vx, 500.0, duration_s=0.2, settle_s=0.02)
+    assert w.t_s == pytest.approx(5.0 - 0.02 - 0.09) and w.vx_m_s == pytest.approx(489.0)
+    with pytest.raises(ValueError, match="centre_m_s = 2000.0"):
+        montecarlo.Window.centred(ts, vx, 2000.0)

@@ -46,12 +46,18 @@ class Window(eqx.Module):
         return cls(t0, float(np.interp(t0, ts, vx)), duration_s, settle_s, margin_m)
 
 
-def window_tracks(case, window, seeds, ds_m=0.05):
-    """One rail segment per seed, long enough for the window, from the case's spectrum."""
-    if case.spectrum is None:
-        raise ValueError("window_tracks: the case has no track spectrum; pass tracks explicitly")
+def window_tracks(case, window, seeds, ds_m=0.05, spectra=None):
+    """One rail segment per seed, long enough for the window, from the case's spectrum.
+
+    spectra: a sequence of TrackSpectrum (PSD classes, amplitudes) to use instead; the segments are
+    then spectrum-major, len(spectra) x len(seeds), each spectrum with the same seeds (the same
+    random phases, so a change of amplitude alone scales the same rail)."""
+    spectra = [case.spectrum] if spectra is None else list(spectra)
+    if not spectra or any(sp is None for sp in spectra):
+        raise ValueError("window_tracks: the case has no track spectrum and none was given; pass spectra or tracks")
     length = window.vx_m_s * window.duration_s * 1.05 + 2 * window.margin_m
-    return synthesize(case.spectrum, length, ds_m, seeds, x0_m=-window.margin_m)
+    parts = [synthesize(sp, length, ds_m, seeds, x0_m=-window.margin_m) for sp in spectra]
+    return parts[0] if len(parts) == 1 else jax.tree.map(lambda *a: jnp.concatenate(a), *parts)
 
 
 DESIGN_FIELDS = ("gap_m", "stiffness", "damping", "dmax_m", "exponent")
@@ -114,24 +120,43 @@ def _grid(case, window, designs, tracks, scheme, max_steps):
 
 
 class MCResult(eqx.Module):
-    """Monte-Carlo objective over designs x tracks: per-sample values, mean and standard error [g]."""
+    """Monte-Carlo objective over designs x tracks: per-sample values, mean and standard error [g].
+
+    With several spectra the S samples are spectrum-major (spectrum_index labels each); mean_g and
+    se_g are then those of the mixture with equal weight per spectrum (stratified: the mean of the
+    per-spectrum means, and the root sum of their squared SEs over the number of spectra), and
+    `by_spectrum` gives them per spectrum."""
 
     values_g: np.ndarray  # (D, S)
     mean_g: np.ndarray  # (D,)
     se_g: np.ndarray  # (D,)
     seeds: np.ndarray  # (S,)
+    spectrum_index: np.ndarray  # (S,)
+
+    def by_spectrum(self):
+        """Mean and standard error [g] per design and spectrum, each of shape (D, number of spectra)."""
+        n = int(self.spectrum_index.max()) + 1
+        stats = [mean_and_se(self.values_g[:, self.spectrum_index == k], axis=1) for k in range(n)]
+        return np.stack([m for m, _ in stats], axis=1), np.stack([e for _, e in stats], axis=1)
 
 
-def evaluate(case, designs=None, seeds=range(32), window=Window(), scheme=None, tracks=None):
+def evaluate(case, designs=None, seeds=range(32), window=Window(), scheme=None, tracks=None, spectra=None):
     """RMS front a_y [g] of `window` for every design point x every track seed, with common random numbers.
 
     designs: {field: (D,) or (D, n_slippers)} over DESIGN_FIELDS (None: the case as it is, D = 1).
     Every design sees the same track segments (one per seed), so differences between designs are
-    not confounded by different rails. One compiled vmap over designs and tracks.
+    not confounded by different rails. spectra: TrackSpectrum list (PSD classes or amplitudes) to
+    sample instead of the case's, each with every seed (see `window_tracks`). One compiled vmap
+    over designs and tracks.
     """
     designs, n_designs = check_designs(case, designs)
     seeds = np.atleast_1d(np.asarray(seeds))
-    tracks = window_tracks(case, window, seeds) if tracks is None else tracks
+    n_spectra = 1 if spectra is None else len(spectra)
+    if tracks is not None and spectra is not None:
+        raise ValueError("evaluate: pass tracks or spectra, not both")
+    tracks = window_tracks(case, window, seeds, spectra=spectra) if tracks is None else tracks
+    spectrum_index = np.repeat(np.arange(n_spectra), seeds.size)
+    seeds = np.tile(seeds, n_spectra)
     scheme = solve.DEFAULT_SCHEME() if scheme is None else scheme
     n = solve.bucket_steps(scheme.max_steps(window.duration_s))
     batched = {k: jnp.asarray(v) for k, v in designs.items()}
@@ -140,10 +165,14 @@ def evaluate(case, designs=None, seeds=range(32), window=Window(), scheme=None, 
     codes, values = np.asarray(codes), np.asarray(rms) / G_M_S2
     if np.any(codes != 0) or not np.all(np.isfinite(values)):
         bad = np.argwhere((codes != 0) | ~np.isfinite(values))[0]
-        raise solve.SimulationError(f"montecarlo.evaluate: window failed at design {bad[0]}, seed {seeds[bad[1]]} "
-                                    f"(solver code {codes[tuple(bad)]}, value {values[tuple(bad)]})")
-    mean, se = mean_and_se(values, axis=1)
-    return MCResult(values, mean, se, seeds)
+        raise solve.SimulationError(f"montecarlo.evaluate: window failed at design {bad[0]}, seed {seeds[bad[1]]}, "
+                                    f"spectrum {spectrum_index[bad[1]]} (solver code {codes[tuple(bad)]}, "
+                                    f"value {values[tuple(bad)]})")
+    res = MCResult(values, *mean_and_se(values, axis=1), seeds, spectrum_index)
+    if n_spectra == 1:
+        return res
+    m_k, se_k = res.by_spectrum()  # stratified: equal weight per spectrum, a fixed number of seeds in each
+    return MCResult(values, m_k.mean(axis=1), np.sqrt(np.sum(se_k**2, axis=1)) / n_spectra, seeds, spectrum_index)
 
 
 def window_rms_g(case, window, seeds, scheme=None, tracks=None):

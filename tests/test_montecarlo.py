@@ -59,3 +59,21 @@ def test_window_centred_on_a_target_speed():
     assert w.t_s == pytest.approx(5.0 - 0.02 - 0.09) and w.vx_m_s == pytest.approx(489.0)
     with pytest.raises(ValueError, match="centre_m_s = 2000.0"):
         montecarlo.Window.centred(ts, vx, 2000.0)
+
+
+def test_evaluate_over_spectra_is_stratified(paper_case):
+    rougher = montecarlo.eqx.tree_at(lambda s: s.scale, paper_case.spectrum, 2.0 * paper_case.spectrum.scale)
+    seeds, gaps = [3, 4], {"gap_m": np.array([1.5e-3, 2.5e-3])}
+    both = montecarlo.evaluate(paper_case, gaps, seeds, SHORT, spectra=[paper_case.spectrum, rougher])
+    parts = [montecarlo.evaluate(paper_case, gaps, seeds, SHORT, tracks=montecarlo.window_tracks(
+        paper_case, SHORT, seeds, spectra=[sp])) for sp in (paper_case.spectrum, rougher)]
+    assert np.allclose(both.values_g, np.concatenate([p.values_g for p in parts], axis=1), rtol=1e-9)
+    assert list(both.spectrum_index) == [0, 0, 1, 1] and list(both.seeds) == [3, 4, 3, 4]
+    m_k, se_k = both.by_spectrum()
+    assert np.allclose(m_k, np.stack([p.mean_g for p in parts], axis=1))
+    assert np.allclose(both.mean_g, 0.5 * (parts[0].mean_g + parts[1].mean_g))
+    assert np.allclose(both.se_g, 0.5 * np.hypot(parts[0].se_g, parts[1].se_g))
+    assert np.all(parts[1].mean_g > parts[0].mean_g)  # the same phases at twice the PSD: a rougher ride
+    with pytest.raises(ValueError, match="tracks or spectra"):
+        montecarlo.evaluate(paper_case, gaps, seeds, SHORT, tracks=montecarlo.window_tracks(paper_case, SHORT, seeds),
+                            spectra=[rougher])

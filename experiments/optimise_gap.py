@@ -202,17 +202,20 @@ def main(argv=None):
                           cost_ratio=opt_windows / (a.random_search * len(opt_seeds)))
         log(f"[optimise_gap]   random best {rs.mean_g[best]:.2f} g, optimiser {final_j:.2f} g "
             f"({comparison['relative_to_random_best']:+.1%}) at {comparison['cost_ratio']:.2f} of the cost")
-        # the best of N noisy estimates is biased low (winner's curse): re-score both on fresh tracks
-        fresh_seeds = np.arange(a.seed + 10_000, a.seed + 10_000 + n_tracks)
+        # the best of N noisy estimates is biased low (winner's curse): re-score both on fresh tracks,
+        # enough of them that the paired difference resolves the 1 % target (its SE about 0.7 %)
+        n_fresh = 16 * n_tracks
+        fresh_seeds = np.arange(a.seed + 10_000, a.seed + 10_000 + n_fresh)
         fresh = montecarlo.evaluate(case, space.designs(np.vstack([rs_u[best], final_u])), fresh_seeds, window)
         diff = fresh.values_g[1] - fresh.values_g[0]
-        comparison.update(fresh_tracks=int(n_tracks), fresh_random_best_g=float(fresh.mean_g[0]),
+        comparison.update(fresh_tracks=int(n_fresh), fresh_random_best_g=float(fresh.mean_g[0]),
                           fresh_random_best_se_g=float(fresh.se_g[0]), fresh_optimiser_g=float(fresh.mean_g[1]),
                           fresh_optimiser_se_g=float(fresh.se_g[1]), fresh_difference_g=float(diff.mean()),
                           fresh_difference_se_g=float(diff.std(ddof=1) / np.sqrt(diff.size)),
                           fresh_relative=float(diff.mean() / fresh.mean_g[0]))
-        log(f"[optimise_gap]   on {n_tracks} fresh tracks: random best {fresh.mean_g[0]:.2f} +- {fresh.se_g[0]:.2f} g, "
-            f"optimiser {fresh.mean_g[1]:.2f} +- {fresh.se_g[1]:.2f} g ({comparison['fresh_relative']:+.1%})")
+        log(f"[optimise_gap]   on {n_fresh} fresh tracks: random best {fresh.mean_g[0]:.2f} +- {fresh.se_g[0]:.2f} g, "
+            f"optimiser {fresh.mean_g[1]:.2f} +- {fresh.se_g[1]:.2f} g ({comparison['fresh_relative']:+.1%} +- "
+            f"{comparison['fresh_difference_se_g'] / fresh.mean_g[0]:.1%}, paired)")
 
     result = dict(
         random_search=comparison, after_wear=worn_at,

@@ -17,6 +17,7 @@ import argparse
 import json
 import math
 import time
+import warnings
 from pathlib import Path
 
 from jaxsled import runtime
@@ -67,6 +68,33 @@ def main(argv=None):
                    rms_ay_front_g_by_speed={f"{v:.0f}": (None if math.isnan(r) else r) for v, r in zip(v_centres, rms_g)})
     summary = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in summary.items()}
 
+    seed_label = "of the case file" if a.seed is None else a.seed
+    band = None
+    ens_md = ""
+    if a.ensemble:
+        seeds = list(range(a.ensemble))
+        runs, rms_runs = [], []
+        for s in seeds:
+            t_run = time.perf_counter()
+            c = jaxsled.load_case("dang2022", seed=s)
+            sol_s = jaxsled.simulate(c, 0.0, t1, scheme=scheme)
+            runs.append(analysis.summarise(sol_s, c)[0])
+            rms_runs.append(analysis.rms_by_speed(sol_s.ts, sol_s.ys, v_centres, 25.0))
+            del sol_s
+            print(f"[reproduce_paper] ensemble seed {s} ({len(runs)}/{len(seeds)}): RMS a_y at 1700 m/s "
+                  f"{runs[-1]['rms_ay_front_g_at_1700_linear_fit']:.1f} g (fit), max pitch "
+                  f"{runs[-1]['max_abs_pitch_deg']:.4f} deg, {time.perf_counter() - t_run:.1f} s", flush=True)
+        stats = analysis.ensemble_statistics(runs, (*analysis.PAPER_TARGETS, "contact_sign_ratio_above_mach4"))
+        summary["ensemble"] = dict(seeds=seeds, **{k: {q: (None if isinstance(x, float) and not math.isfinite(x) else x)
+                                                            for q, x in st.items()} for k, st in stats.items()})
+        with warnings.catch_warnings():  # speeds a short run never reaches are all-NaN columns
+            warnings.simplefilter("ignore", RuntimeWarning)
+            q = np.nanpercentile(np.array(rms_runs), [0, 50, 100], axis=0)
+        band = (q[0], q[2], q[1], f"track seeds 0-{seeds[-1]}")
+        summary["ensemble"]["rms_ay_front_g_by_speed_median"] = {
+            f"{v:.0f}": (None if math.isnan(r) else float(r)) for v, r in zip(v_centres, q[1])}
+        ens_md = ("\n" + analysis.ensemble_markdown(stats, seeds) + "\nDiagnostic: contact sign ratio above Mach 4, median "
+                  f"{stats['contact_sign_ratio_above_mach4']['median']:.3g}.\n")
     print("[reproduce_paper] writing figures", flush=True)
     paper = {k: v[0] for k, v in analysis.PAPER_TARGETS.items()}
     figs = {
@@ -74,27 +102,11 @@ def main(argv=None):
         "fig21_displacement_velocity.png": plots.fig21(ts, ys, paper),
         "fig22_pitch.png": plots.fig22([(ts, ys[:, 4], "jaxsled")]),
         "fig23_ay_front.png": plots.fig23(ts, out["ay_front_m_s2"]),
-        "fig24_rms_vs_velocity.png": plots.fig24(v_centres, rms_g),
+        "fig24_rms_vs_velocity.png": plots.fig24(v_centres, rms_g, label=f"track seed {seed_label}", band=band),
         "fig26_spectrogram.png": plots.fig26(ts, out["ay_front_m_s2"]),
     }
     for name, fig in figs.items():
         fig.savefig(a.out / name, dpi=110)
-    ens_md = ""
-    if a.ensemble:
-        seeds = list(range(a.ensemble))
-        runs = []
-        for s in seeds:
-            t_run = time.perf_counter()
-            c = jaxsled.load_case("dang2022", seed=s)
-            runs.append(analysis.summarise(jaxsled.simulate(c, 0.0, t1, scheme=scheme), c)[0])
-            print(f"[reproduce_paper] ensemble seed {s} ({len(runs)}/{len(seeds)}): RMS a_y at 1700 m/s "
-                  f"{runs[-1]['rms_ay_front_g_at_1700_linear_fit']:.1f} g (fit), max pitch "
-                  f"{runs[-1]['max_abs_pitch_deg']:.4f} deg, {time.perf_counter() - t_run:.1f} s", flush=True)
-        stats = analysis.ensemble_statistics(runs, (*analysis.PAPER_TARGETS, "contact_sign_ratio_above_mach4"))
-        summary["ensemble"] = dict(seeds=seeds, **{k: {q: (None if isinstance(x, float) and not math.isfinite(x) else x)
-                                                            for q, x in st.items()} for k, st in stats.items()})
-        ens_md = ("\n" + analysis.ensemble_markdown(stats, seeds) + "\nDiagnostic: contact sign ratio above Mach 4, median "
-                  f"{stats['contact_sign_ratio_above_mach4']['median']:.3g}.\n")
     summary["wall_s"] = time.perf_counter() - wall0
     (a.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     md = analysis.comparison_markdown({k: (float("nan") if v is None else v) for k, v in summary.items()})
@@ -102,7 +114,7 @@ def main(argv=None):
     diag = (f"\nDiagnostic (not a paper statistic): contact sign ratio over the run above Mach 4 "
             f"{summary['contact_sign_ratio_above_mach4']:.3g}.\n" if summary.get("contact_sign_ratio_above_mach4") else "")
     (a.out / "comparison.md").write_text(f"# jaxsled vs Dang et al. (2022)\n\n{md}{note}{diag}\n"
-                                         f"Scheme: {sol.scheme}; track seed: {'of the case file' if a.seed is None else a.seed}; wall time {summary['wall_s']:.1f} s.\n"
+                                         f"Scheme: {sol.scheme}; track seed: {seed_label}; wall time {summary['wall_s']:.1f} s.\n"
                                          f"{ens_md}")
     print(md + ens_md)
     print(f"[reproduce_paper] max a_y front {summary['max_abs_ay_front_g']:.1f} g; wrote {a.out}/ in "

@@ -79,11 +79,16 @@ def fig23(ts, ay_m_s2):
     return fig
 
 
-def fig24(v_centres, rms_g, paper_point=(1700.0, 65.3), label="jaxsled", runs=()):
+def fig24(v_centres, rms_g, paper_point=(1700.0, 65.3), label="jaxsled", runs=(), band=None):
     """Fig. 24: RMS front-slipper a_y [g] against sliding velocity, with the paper's value(s) at 1700 m/s.
 
-    runs: further (rms_g, label) curves on the same v_centres; paper_point: (v, g) or a list of them."""
+    runs: further (rms_g, label) curves on the same v_centres; paper_point: (v, g) or a list of them;
+    band: (low, high, median, label) over an ensemble of runs, drawn as a shaded range and a line."""
     fig, ax = plt.subplots(figsize=(6, 4))
+    if band is not None:
+        lo, hi, med, lab = band
+        ax.fill_between(v_centres, lo, hi, color="0.85", label=f"{lab} (range)")
+        ax.plot(v_centres, med, "k--", lw=1.2, label=f"{lab} (median)")
     for r, lab in ((rms_g, label), *runs):
         ax.plot(v_centres, r, "o-", label=lab)
     points = [paper_point] if paper_point and np.isscalar(paper_point[0]) else (paper_point or [])

@@ -31,6 +31,7 @@ PAPER = {  # computation with friction and wear (Table 2, Sec. V) and the wear r
     "pass2_max_velocity_m_s": (1748.0, "within 2 %"),
     "pass2_rms_ay_front_g_at_1700_linear_fit": (78.4, "with wear (paper's pass-2 value)"),
     "rms_ratio_at_1700_linear_fit": (78.4 / 65.3, "1.20 +- 0.07 (whole runs, line through 800-1700 m/s)"),
+    "rms_ratio_at_1700_linear_fit_ensemble": (78.4 / 65.3, "1.20 +- 0.07 (whole runs on --ensemble seeds, ratio of means)"),
     "rms_ratio_mach5_ensemble": (78.4 / 65.3, "1.20 +- 0.07 (Mach-5 windows, same seeds)"),
 }
 
@@ -62,10 +63,15 @@ def main(argv=None):
     p.add_argument("--seed", type=int, default=None, help="track seed of the whole runs (default: the case file's)")
     p.add_argument("--quick", action="store_true", help="first 1.2 s only and 4 window tracks: a smoke test")
     p.add_argument("--tracks", type=int, default=64, help="window seeds for the ensemble ratio (default %(default)s)")
+    p.add_argument("--ensemble", type=int, default=None, metavar="N",
+                   help="two-pass runs on track seeds 0..N-1 for the whole-run ratio (default 8; 0 with --quick)")
     p.add_argument("--mu-samples", type=Path, default=None, help="CSV (pv_MPa_m_s, mu) of friction samples to fit")
     a = p.parse_args(argv)
     if a.tracks < 2:
         p.error(f"--tracks {a.tracks}: expected at least 2 (a standard error needs two samples)")
+    a.ensemble = (0 if a.quick else 8) if a.ensemble is None else a.ensemble
+    if a.ensemble == 1 or a.ensemble < 0:
+        p.error(f"--ensemble {a.ensemble}: expected 0 (none) or at least 2 seeds")
     if not runtime.backend_started():
         runtime.pin(1)
 
@@ -120,6 +126,22 @@ def main(argv=None):
         f"{decomposition['worn_gap_only'][0]:.3f} +- {decomposition['worn_gap_only'][1]:.3f}, mu(PV) alone "
         f"{decomposition['mu_pv_only'][0]:.3f} +- {decomposition['mu_pv_only'][1]:.3f}")
 
+    # the paper's own statistic, whole runs of both passes, over track seeds (each seed its own pass 1 and wear)
+    whole = None
+    if a.ensemble:
+        fits = []
+        for seed in range(a.ensemble):
+            t_run = time.perf_counter()
+            r = workflow.run_two_pass(jaxsled.load_case("dang2022", seed=seed), surrogate, mu_samples=samples, t1_s=t1,
+                                      log=lambda m: None)
+            fits.append([analysis.summarise(sol, c)[0]["rms_ay_front_g_at_1700_linear_fit"]
+                         for sol, c in ((r.pass1, r.case1), (r.pass2, r.case2))])
+            log(f"[friction_wear] whole-run ensemble, seed {seed} ({seed + 1}/{a.ensemble}): RMS a_y at 1700 m/s "
+                f"(line) {fits[-1][0]:.1f} g without, {fits[-1][1]:.1f} g with; {time.perf_counter() - t_run:.1f} s")
+        f = np.array(fits)
+        whole = dict(seeds=list(range(a.ensemble)), rms_fit_without_g=f[:, 0].tolist(), rms_fit_with_g=f[:, 1].tolist(),
+                     ratio=ratio_of_means(f[:, 1], f[:, 0]))
+
     centres1, pitch1, slope1 = analysis.pitch_amplitude_trend(ts1, ys1[:, TH])
     centres2, pitch2, slope2 = analysis.pitch_amplitude_trend(ts2, ys2[:, TH])
     v_centres = np.arange(100.0, 1800.0, 100.0)
@@ -155,6 +177,9 @@ def main(argv=None):
                            ratio_decomposition=decomposition, rms_g_worn_gap_only=win_gap.tolist(),
                            rms_g_mu_pv_only=win_mu.tolist()),
         rms_ratio_mach5_ensemble=r_mean, rms_ratio_mach5_ensemble_se=r_se,
+        whole_run_ensemble=whole,
+        rms_ratio_at_1700_linear_fit_ensemble=None if whole is None else whole["ratio"][0],
+        rms_ratio_at_1700_linear_fit_ensemble_se=None if whole is None else whole["ratio"][1],
         pass2_max_displacement_m=s2["max_displacement_m"], pass2_max_velocity_m_s=s2["max_velocity_m_s"],
         pass2_rms_ay_front_g_at_1700_linear_fit=s2["rms_ay_front_g_at_1700_linear_fit"],
         wall_s_parts=res.wall_s, t_end_s=t1, quick=a.quick, seed=a.seed, scheme=res.pass1.scheme,
@@ -192,8 +217,8 @@ def main(argv=None):
         ours = summary.get(k)
         rel = "" if ours is None else f"{(ours - paper) / paper:+.1%}"
         val = "n/a" if ours is None else f"{ours:.5g}"
-        if k == "rms_ratio_mach5_ensemble" and ours is not None:
-            val += f" +- {summary['rms_ratio_mach5_ensemble_se']:.3f}"
+        if k.endswith("_ensemble") and ours is not None:
+            val += f" +- {summary[k + '_se']:.3f}"
         lines.append(f"| `{k}` | {val} | {paper:.5g} | {rel} | {crit} | {'yes' if _met(k, ours, paper) else 'no'} |")
     for k, crit in (("wear_rate_rising_mach_0p5_to_2", "w(v) rising over Mach 0.5-2"),
                     ("wear_rate_dip_mach_2_to_2p5", "w(v) falling over Mach 2-2.5 (strain-rate mechanism)"),

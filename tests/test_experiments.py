@@ -51,8 +51,10 @@ def test_notebook_runs(tmp_path):
 def test_friction_wear_quick(tmp_path):
     from experiments import friction_wear
 
-    friction_wear.main(["--quick", "--out", str(tmp_path)])
+    friction_wear.main(["--quick", "--ensemble", "2", "--out", str(tmp_path)])
     written = json.loads((tmp_path / "summary.json").read_text())
+    assert written["whole_run_ensemble"]["seeds"] == [0, 1]
+    assert len(written["whole_run_ensemble"]["rms_fit_with_g"]) == 2
     for key in ("wear_height_at_max_displacement_mm", "wear_linearity_r2", "pass1_max_displacement_m",
                 "pass2_max_displacement_m", "pass1_max_velocity_m_s", "pass2_max_velocity_m_s",
                 "pass1_rms_ay_front_g_at_1700", "pass2_rms_ay_front_g_at_1700", "rms_ratio_at_1700",

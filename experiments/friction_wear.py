@@ -49,14 +49,6 @@ def _met(key, ours, paper):
     return abs(ours - paper) / paper <= tol
 
 
-def ratio_of_means(a, b):
-    """mean(a) / mean(b) of paired samples, with its delta-method standard error."""
-    import numpy as np
-
-    r = float(np.mean(a) / np.mean(b))
-    return r, float(np.std(a / np.mean(b) - r * b / np.mean(b), ddof=1) / np.sqrt(len(a)))
-
-
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, default=Path("out/friction_wear"), help="output folder (default %(default)s)")
@@ -87,6 +79,7 @@ def main(argv=None):
     a.out.mkdir(parents=True, exist_ok=True)
     wall0 = time.perf_counter()
     log = lambda msg: print(msg, flush=True)  # noqa: E731
+    seed_label = "of the case file" if a.seed is None else a.seed
     case = jaxsled.load_case("dang2022", seed=a.seed)
     surrogate = wear.load_surrogate(DATA_DIR / "dang2022" / "wear.json")
     samples = None
@@ -120,8 +113,9 @@ def main(argv=None):
     ratio = win2 / win1
     m1, se1 = montecarlo.mean_and_se(win1)
     m2, se2 = montecarlo.mean_and_se(win2)
-    r_mean, r_se = ratio_of_means(win2, win1)
-    decomposition = {"worn_gap_only": ratio_of_means(win_gap, win1), "mu_pv_only": ratio_of_means(win_mu, win1)}
+    r_mean, r_se = montecarlo.ratio_of_means(win2, win1)
+    decomposition = {"worn_gap_only": montecarlo.ratio_of_means(win_gap, win1),
+                     "mu_pv_only": montecarlo.ratio_of_means(win_mu, win1)}
     log(f"[friction_wear]   ratio with / without {r_mean:.3f} +- {r_se:.3f}; worn gap alone "
         f"{decomposition['worn_gap_only'][0]:.3f} +- {decomposition['worn_gap_only'][1]:.3f}, mu(PV) alone "
         f"{decomposition['mu_pv_only'][0]:.3f} +- {decomposition['mu_pv_only'][1]:.3f}")
@@ -132,15 +126,18 @@ def main(argv=None):
         fits = []
         for seed in range(a.ensemble):
             t_run = time.perf_counter()
-            r = workflow.run_two_pass(jaxsled.load_case("dang2022", seed=seed), surrogate, mu_samples=samples, t1_s=t1,
-                                      log=lambda m: None)
-            fits.append([analysis.summarise(sol, c)[0]["rms_ay_front_g_at_1700_linear_fit"]
-                         for sol, c in ((r.pass1, r.case1), (r.pass2, r.case2))])
+            c = jaxsled.load_case("dang2022", seed=seed)
+            if np.array_equal(c.track.heights_m, case.track.heights_m):  # the main run's rail: reuse it
+                fits.append([s1["rms_ay_front_g_at_1700_linear_fit"], s2["rms_ay_front_g_at_1700_linear_fit"]])
+            else:
+                r = workflow.run_two_pass(c, surrogate, mu_samples=samples, t1_s=t1, log=lambda m: None)
+                fits.append([analysis.summarise(sol, cc)[0]["rms_ay_front_g_at_1700_linear_fit"]
+                             for sol, cc in ((r.pass1, r.case1), (r.pass2, r.case2))])
             log(f"[friction_wear] whole-run ensemble, seed {seed} ({seed + 1}/{a.ensemble}): RMS a_y at 1700 m/s "
                 f"(line) {fits[-1][0]:.1f} g without, {fits[-1][1]:.1f} g with; {time.perf_counter() - t_run:.1f} s")
         f = np.array(fits)
         whole = dict(seeds=list(range(a.ensemble)), rms_fit_without_g=f[:, 0].tolist(), rms_fit_with_g=f[:, 1].tolist(),
-                     ratio=ratio_of_means(f[:, 1], f[:, 0]))
+                     ratio=montecarlo.ratio_of_means(f[:, 1], f[:, 0]))
 
     centres1, pitch1, slope1 = analysis.pitch_amplitude_trend(ts1, ys1[:, TH])
     centres2, pitch2, slope2 = analysis.pitch_amplitude_trend(ts2, ys2[:, TH])
@@ -240,7 +237,7 @@ def main(argv=None):
                  f"{dec['mu_pv_only'][0]:.3f} +- {dec['mu_pv_only'][1]:.3f}.")
     if a.quick:
         lines.append("\n_Quick run (first 1.2 s only): the targets are defined on the whole 9.475 s run._")
-    lines.append(f"\nTrack seed {'of the case file' if a.seed is None else a.seed}; scheme {res.pass1.scheme}; wall time {summary['wall_s']:.1f} s.\n")
+    lines.append(f"\nTrack seed {seed_label}; scheme {res.pass1.scheme}; wall time {summary['wall_s']:.1f} s.\n")
     md = "\n".join(lines)
     (a.out / "comparison.md").write_text(md)
     print(md)

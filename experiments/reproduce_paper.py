@@ -46,7 +46,8 @@ def main(argv=None):
 
     a.out.mkdir(parents=True, exist_ok=True)
     wall0 = time.perf_counter()
-    print(f"[reproduce_paper] loading the built-in case 'dang2022' (track seed {'of the case file' if a.seed is None else a.seed})", flush=True)
+    seed_label = "of the case file" if a.seed is None else a.seed
+    print(f"[reproduce_paper] loading the built-in case 'dang2022' (track seed {seed_label})", flush=True)
     case = jaxsled.load_case("dang2022", seed=a.seed)
     t1 = 1.2 if a.quick else case.t_end_s
     scheme = {None: None, "rk4": solve.rk4(), "symplectic_euler": solve.symplectic_euler()}[a.scheme]
@@ -56,6 +57,7 @@ def main(argv=None):
     sim_s = time.perf_counter() - t_sim
     print(f"[reproduce_paper] {int(sol.num_steps)} steps of {sol.scheme} in {sim_s:.1f} s (with compile)", flush=True)
     summary, out = analysis.summarise(sol, case)
+    summary_run = dict(summary)  # before the job's own keys are added; the ensemble reuses it for this rail
     ts, ys = np.asarray(sol.ts), np.asarray(sol.ys)
     v_centres = np.arange(100.0, 1800.0, 100.0)
     rms_g = analysis.rms_by_speed(ts, ys, v_centres, 25.0)
@@ -68,7 +70,6 @@ def main(argv=None):
                    rms_ay_front_g_by_speed={f"{v:.0f}": (None if math.isnan(r) else r) for v, r in zip(v_centres, rms_g)})
     summary = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in summary.items()}
 
-    seed_label = "of the case file" if a.seed is None else a.seed
     band = None
     ens_md = ""
     if a.ensemble:
@@ -77,10 +78,14 @@ def main(argv=None):
         for s in seeds:
             t_run = time.perf_counter()
             c = jaxsled.load_case("dang2022", seed=s)
-            sol_s = jaxsled.simulate(c, 0.0, t1, scheme=scheme)
-            runs.append(analysis.summarise(sol_s, c)[0])
-            rms_runs.append(analysis.rms_by_speed(sol_s.ts, sol_s.ys, v_centres, 25.0))
-            del sol_s
+            if np.array_equal(c.track.heights_m, case.track.heights_m):  # the main run's rail: reuse it
+                runs.append(summary_run)
+                rms_runs.append(rms_g)
+            else:
+                sol_s = jaxsled.simulate(c, 0.0, t1, scheme=scheme)
+                runs.append(analysis.summarise(sol_s, c)[0])
+                rms_runs.append(analysis.rms_by_speed(sol_s.ts, sol_s.ys, v_centres, 25.0))
+                del sol_s
             print(f"[reproduce_paper] ensemble seed {s} ({len(runs)}/{len(seeds)}): RMS a_y at 1700 m/s "
                   f"{runs[-1]['rms_ay_front_g_at_1700_linear_fit']:.1f} g (fit), max pitch "
                   f"{runs[-1]['max_abs_pitch_deg']:.4f} deg, {time.perf_counter() - t_run:.1f} s", flush=True)

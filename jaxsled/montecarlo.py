@@ -186,3 +186,10 @@ def mean_and_se(values, axis=0):
     if v.shape[0] < 2:
         return v.mean(axis=0), np.full(v.shape[1:], np.nan)[()]
     return v.mean(axis=0), v.std(axis=0, ddof=1) / np.sqrt(v.shape[0])
+
+
+def ratio_of_means(a, b):
+    """mean(a) / mean(b) of paired samples, with its delta-method standard error."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    r = float(a.mean() / b.mean())
+    return r, float(np.std(a / b.mean() - r * b / b.mean(), ddof=1) / np.sqrt(a.size))

@@ -18,8 +18,8 @@ import numpy as np
 from . import validate
 from .contact import ExactContact, SmoothContact
 from .friction import AbstractFriction, ConstantFriction, PVFriction
-from .loads import G_M_S2, Loads, Table
-from .track import TrackProfile, TrackSpectrum, synthesize
+from .loads import G_M_S2, AeroFluctuation, Loads, Table
+from .track import BandSpectrum, TrackProfile, TrackSpectrum, synthesize
 
 DATA_DIR = Path(__file__).parent / "data"
 
@@ -102,7 +102,9 @@ class Case(eqx.Module):
     gravity_m_s2: float = G_M_S2
     friction_v_reg_m_s: float = 0.01
     t_end_s: float = 9.475
-    spectrum: TrackSpectrum | None = None
+    spectrum: TrackSpectrum | BandSpectrum | None = None
+    aero_fluctuation: AeroFluctuation | None = None
+    name: str = eqx.field(static=True, default="case")
 
     def with_gap(self, gap_m):
         """The same case with every slipper's gap set to gap_m [m] (scalar or one per slipper)."""
@@ -110,13 +112,74 @@ class Case(eqx.Module):
         return eqx.tree_at(lambda c: c.slippers.gap_m, self, gap)
 
 
-def _friction_from(spec):
-    law = spec.get("law", "constant")
+CASE_KEYS = {  # key: (required, type) of case.json; nested objects are checked by their own readers
+    "name": (False, str), "description": (False, str), "t_end_s": (True, float), "sound_speed_m_s": (False, float),
+    "friction_v_reg_m_s": (False, float), "friction": (True, dict), "slippers": (True, dict), "track": (True, dict),
+    "aero_fluctuation": (False, dict), "thrust_levels_N": (False, list), "provenance": (False, str),
+}
+SLIPPER_KEYS = ("xi_m", "eta_m", "gap_m", "stiffness_N_per_m_e", "exponent", "damping_N_s_per_m", "dmax_m", "area_m2")
+TRACK_GRID_KEYS = ("length_m", "ds_m", "seed", "x0_m")
+SPECTRUM_KEYS = ("family", "scale", "wavelength_min_m", "wavelength_max_m", "short_band_psd_m2_per_rad_m",
+                 "short_band_min_m", "short_band_max_m")
+BAND_KEYS = ("family", "edges_m", "scales")
+FRICTION_KEYS = {"constant": ("law", "mu"), "pv": ("law", "a1", "b1", "a2", "b2")}
+AERO_FLUCTUATION_KEYS = ("area_m2", "xi_m", "wavelength_m", "octaves", "air_density_kg_m3")
+
+
+def _check_keys(where, spec, allowed, required=()):
+    """Strict keys: an unknown key is an error with a did-you-mean; so is a missing required one."""
+    import difflib
+
+    if not isinstance(spec, dict):
+        raise ValueError(f"{where}: {type(spec).__name__} {spec!r}; expected a JSON object")
+    for k in spec:
+        if k not in allowed:
+            near = difflib.get_close_matches(k, allowed, n=1)
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            raise ValueError(f"{where}: unknown key {k!r}{hint} (expected some of {sorted(allowed)})")
+    missing = [k for k in required if k not in spec]
+    if missing:
+        raise ValueError(f"{where}: missing {missing}")
+
+
+def _number(where, v):
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ValueError(f"{where} = {v!r}; expected a number")
+    return float(v)
+
+
+def _numbers(where, v):
+    vals = v if isinstance(v, list) else [v]
+    return [_number(f"{where}[{i}]" if isinstance(v, list) else where, x) for i, x in enumerate(vals)]
+
+
+def _friction_from(spec, where="friction"):
+    law = spec.get("law", "constant") if isinstance(spec, dict) else None
+    if law not in FRICTION_KEYS:
+        raise ValueError(f"{where}.law = {law!r}; expected 'constant' or 'pv'")
+    _check_keys(where, spec, FRICTION_KEYS[law], required=("mu",) if law == "constant" else ())
     if law == "constant":
-        return ConstantFriction(float(spec.get("mu", 0.2)))
-    if law == "pv":
-        return PVFriction(**{k: float(spec[k]) for k in ("a1", "b1", "a2", "b2") if k in spec})
-    raise ValueError(f"friction.law = {law!r}; expected 'constant' or 'pv'")
+        return ConstantFriction(_number(f"{where}.mu", spec["mu"]))
+    return PVFriction(**{k: _number(f"{where}.{k}", spec[k]) for k in ("a1", "b1", "a2", "b2") if k in spec})
+
+
+def spectrum_from_dict(tr, where="track"):
+    """A TrackSpectrum, or a BandSpectrum when the object has `edges_m`, from case.json's track object."""
+    body = {k: v for k, v in tr.items() if k not in TRACK_GRID_KEYS}
+    if "edges_m" in body:
+        _check_keys(where, body, BAND_KEYS, required=("edges_m", "scales"))
+        return BandSpectrum(body.get("family", "german_low"), tuple(_numbers(f"{where}.edges_m", body["edges_m"])),
+                            _numbers(f"{where}.scales", body["scales"]))
+    _check_keys(where, body, SPECTRUM_KEYS)
+    return TrackSpectrum(**{k: (v if k == "family" else _number(f"{where}.{k}", v)) for k, v in body.items()})
+
+
+def spectrum_to_dict(spectrum):
+    """The JSON object of a TrackSpectrum or BandSpectrum (inverse of `spectrum_from_dict`)."""
+    if isinstance(spectrum, BandSpectrum):
+        return dict(family=spectrum.family, edges_m=list(spectrum.edges_m),
+                    scales=[float(x) for x in np.asarray(spectrum.scales)])
+    return {k: (getattr(spectrum, k) if k == "family" else float(getattr(spectrum, k))) for k in SPECTRUM_KEYS}
 
 
 def load_loads(folder, sound_speed_m_s=340.3):
@@ -130,32 +193,115 @@ def load_loads(folder, sound_speed_m_s=340.3):
                              aero["pitch_moment_N_m"], sound_speed_m_s)
 
 
-def load_case(name_or_folder="dang2022", seed=None, track=None):
-    """Load a case folder (built-in name or path). The track is synthesised from case.json's spectrum
-    with `seed` (default: the file's seed) unless a TrackProfile is passed as `track`."""
+def case_folder(name_or_folder):
+    """The folder of a built-in case name or a path; FileNotFoundError when it has no case.json."""
     folder = DATA_DIR / name_or_folder if (DATA_DIR / str(name_or_folder)).is_dir() else Path(name_or_folder)
     if not (folder / "case.json").is_file():
-        raise FileNotFoundError(f"case folder {folder}: no case.json; expected a built-in name {builtin_cases()} or a folder")
-    spec = json.loads((folder / "case.json").read_text())
-    for key, sub in (("slippers", ("xi_m", "eta_m", "gap_m", "stiffness_N_per_m_e", "exponent", "damping_N_s_per_m",
-                                   "dmax_m", "area_m2")), ("track", ("length_m", "ds_m")), ("friction", ()),
-                     ("t_end_s", ())):
-        if key not in spec or any(k not in spec[key] for k in sub):
-            missing = [key] if key not in spec else [f"{key}.{k}" for k in sub if k not in spec[key]]
-            raise ValueError(f"{folder / 'case.json'}: missing {missing}; see jaxsled/data/dang2022/case.json")
-    sl = spec["slippers"]
-    slippers = Slippers.from_arrays(sl["xi_m"], sl["eta_m"], sl["gap_m"], sl["stiffness_N_per_m_e"],
-                                    sl["exponent"], sl["damping_N_s_per_m"], sl["dmax_m"], sl["area_m2"])
-    tr = spec["track"]
-    spectrum = TrackSpectrum(**{k: v for k, v in tr.items() if k not in ("length_m", "ds_m", "seed", "x0_m")})
-    if track is None:
-        s = tr.get("seed", 0) if seed is None else seed
-        batched = synthesize(spectrum, tr["length_m"], tr["ds_m"], [s], x0_m=tr.get("x0_m", 0.0))
-        track = jax.tree.map(lambda a: a[0], batched)
-    loads = load_loads(folder, spec.get("sound_speed_m_s", 340.3))
-    return Case(slippers=slippers, loads=loads, track=track, friction=_friction_from(spec["friction"]),
+        raise FileNotFoundError(f"case folder {folder}: no case.json; expected a built-in name {builtin_cases()} "
+                                "or a folder")
+    return folder
+
+
+def read_spec(folder):
+    """case.json of a case folder, parsed, with the file named in any JSON error."""
+    path = Path(folder) / "case.json"
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: invalid JSON ({err})") from err
+
+
+def load_case(name_or_folder="dang2022", seed=None, track=None):
+    """Load a case folder (built-in name or path). The track is synthesised from case.json's spectrum
+    with `seed` (default: the file's seed) unless a TrackProfile is passed as `track`.
+
+    case.json is read strictly: unknown keys are errors (with a did-you-mean), so are missing
+    required keys and strings where numbers belong; every error names the file and the field."""
+    folder = case_folder(name_or_folder)
+    path = folder / "case.json"
+    spec = read_spec(folder)
+    try:
+        _check_keys(str(path), spec, CASE_KEYS, required=[k for k, (req, _) in CASE_KEYS.items() if req])
+        for k, (_, typ) in CASE_KEYS.items():
+            if k in spec and typ is float:
+                _number(f"{path}: {k}", spec[k])
+            elif k in spec and not isinstance(spec[k], typ):
+                raise ValueError(f"{path}: {k} = {spec[k]!r}; expected a {typ.__name__}")
+        sl = spec["slippers"]
+        _check_keys(f"{path}: slippers", sl, SLIPPER_KEYS, required=SLIPPER_KEYS)
+        vals = {k: _numbers(f"{path}: slippers.{k}", sl[k]) for k in SLIPPER_KEYS}
+        slippers = Slippers.from_arrays(*(vals[k] for k in SLIPPER_KEYS))
+        tr = spec["track"]
+        _check_keys(f"{path}: track", tr, TRACK_GRID_KEYS + SPECTRUM_KEYS + BAND_KEYS, required=("length_m", "ds_m"))
+        spectrum = spectrum_from_dict(tr, f"{path}: track")
+        fl = spec.get("aero_fluctuation")
+        fluct = None
+        if fl is not None:
+            _check_keys(f"{path}: aero_fluctuation", fl, AERO_FLUCTUATION_KEYS,
+                        required=("area_m2", "xi_m", "wavelength_m"))
+            fluct = AeroFluctuation(**{k: _number(f"{path}: aero_fluctuation.{k}", v) for k, v in fl.items()})
+        friction = _friction_from(spec["friction"], f"{path}: friction")
+        if track is None:
+            s = tr.get("seed", 0) if seed is None else seed
+            grid = {k: _number(f"{path}: track.{k}", tr[k]) for k in ("length_m", "ds_m")}
+            x0 = _number(f"{path}: track.x0_m", tr.get("x0_m", 0.0))
+            batched = synthesize(spectrum, grid["length_m"], grid["ds_m"], [s], x0_m=x0)
+            if fluct is not None:
+                batched = fluct.realise(batched, [s], grid["length_m"], grid["ds_m"], x0)
+            track = jax.tree.map(lambda a: a[0], batched)
+        elif fluct is not None and track.aero_n is None:
+            raise ValueError(f"{path}: the case has an aero_fluctuation but the given track has no aero process; "
+                             "build it with AeroFluctuation.realise")
+    except ValueError as err:
+        msg = str(err)
+        raise ValueError(msg if str(path) in msg else f"{path}: {msg}") from None
+    loads = load_loads(folder, _number("sound_speed_m_s", spec.get("sound_speed_m_s", 340.3)))
+    return Case(slippers=slippers, loads=loads, track=track, friction=friction,
                 friction_v_reg_m_s=float(spec.get("friction_v_reg_m_s", 0.01)), t_end_s=float(spec["t_end_s"]),
-                spectrum=spectrum)
+                spectrum=spectrum, aero_fluctuation=fluct, name=str(spec.get("name", folder.name)))
+
+
+def save_case(case, folder, template=None, description=None, provenance=None):
+    """Write `case` as a case folder that `load_case` reads: case.json, thrust.csv, mass.csv, aero.csv.
+
+    template: a case folder whose case.json supplies the track grid (length, spacing, seed, x0) and
+    keys this function does not derive (default: the built-in dang2022). Returns the folder."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    spec = read_spec(case_folder("dang2022" if template is None else template))
+    sl = case.slippers
+    spec["name"] = case.name
+    if description is not None:
+        spec["description"] = description
+    if provenance is not None:
+        spec["provenance"] = provenance
+    spec["slippers"] = {k: [float(v) for v in np.asarray(getattr(sl, f))] for k, f in zip(
+        SLIPPER_KEYS, ("xi_m", "eta_m", "gap_m", "stiffness", "exponent", "damping", "dmax_m", "area_m2"))}
+    fr = case.friction
+    spec["friction"] = (dict(law="constant", mu=float(fr.value)) if isinstance(fr, ConstantFriction) else
+                        dict(law="pv", **{k: float(getattr(fr, k)) for k in ("a1", "b1", "a2", "b2")}))
+    grid = {k: spec["track"][k] for k in TRACK_GRID_KEYS if k in spec["track"]}
+    spec["track"] = {**spectrum_to_dict(case.spectrum), **grid}
+    spec.pop("aero_fluctuation", None)
+    if case.aero_fluctuation is not None:
+        fl = case.aero_fluctuation
+        spec["aero_fluctuation"] = {k: float(getattr(fl, k)) for k in AERO_FLUCTUATION_KEYS}
+    spec.pop("thrust_levels_N", None)
+    spec["t_end_s"] = float(case.t_end_s)
+    spec["sound_speed_m_s"] = float(case.loads.sound_speed_m_s)
+    spec["friction_v_reg_m_s"] = float(case.friction_v_reg_m_s)
+    L = case.loads
+    th = np.asarray(L.thrust.ys)
+    mp = np.asarray(L.mass_properties.ys)
+    ae = np.asarray(L.aero_table.ys)
+    np.savetxt(folder / "thrust.csv", np.c_[np.asarray(L.thrust.x), th[:, 0]], delimiter=",", header="t_s,thrust_N",
+               comments="", fmt="%.9g")
+    np.savetxt(folder / "mass.csv", np.c_[np.asarray(L.mass_properties.x), mp], delimiter=",",
+               header="t_s,mass_kg,pitch_inertia_kg_m2", comments="", fmt="%.9g")
+    np.savetxt(folder / "aero.csv", np.c_[np.asarray(L.aero_table.x), ae], delimiter=",",
+               header="mach,lift_N,drag_N,pitch_moment_N_m", comments="", fmt="%.9g")
+    (folder / "case.json").write_text(json.dumps(spec, indent=2) + "\n")
+    return folder
 
 
 def builtin_cases():

@@ -57,6 +57,12 @@ def evaluate(t, state, case):
     fx = thrust * jnp.cos(th) - drag + jnp.sum(ft)
     fy = thrust * jnp.sin(th) + lift - m * case.gravity_m_s2 + jnp.sum(fn)
     moment = jnp.sum(rx * fn - ry * ft) - pitch_down
+    if case.aero_fluctuation is not None:  # off: the same operations, bit for bit, as without the option
+        fl = case.aero_fluctuation
+        rx_a = fl.xi_m * jnp.cos(th)
+        f_aero = fl.force_N(state[X] + rx_a, vx, case.track)
+        fy = fy + f_aero
+        moment = moment + rx_a * f_aero
     ax, ay, alpha = fx / m, fy / m, moment / J
     a_slip = ay + alpha * rx - om**2 * ry  # vertical acceleration of each slipper point
     a_front = a_slip[0]

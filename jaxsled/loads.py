@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import validate
+from .track import FlatSpectrum, synthesize
 
 G_M_S2 = 9.80665  # standard gravity [m/s^2]
 
@@ -99,3 +100,57 @@ class Loads(eqx.Module):
         """Aero lift [N, up], drag [N, rearward] and pitch moment [N m, positive pitch-down] at a speed (Fig. 8)."""
         row = self.aero_table(jnp.abs(speed_m_s) / self.sound_speed_m_s)
         return row[0], jnp.sign(speed_m_s) * row[1], row[2]
+
+
+AIR_DENSITY_KG_M3 = 1.225  # sea-level standard atmosphere (the track is at ground level)
+AERO_STREAM = 1  # random stream of the aero process within a track seed (0 is the rail)
+
+
+class AeroFluctuation(eqx.Module):
+    """Fluctuating vertical aero force of shock reflection from the track bed; off unless a case sets it.
+
+    The paper names shock-wave impact among the sled's excitations (Sec. V); near the ground, shocks
+    reflected from the bed make lift and pitch moment reverse and oscillate (Doig, Prog. Aerosp. Sci.
+    69, 2014). Modelled as F = q area_m2 n(x + xi_m) [N, up] at body station xi_m [m] (so it heaves
+    and pitches the body), q = rho V^2 / 2 the dynamic pressure [Pa] and n(x) a unit-variance random
+    process fixed along the track (the bed's features), flat in wavenumber over
+    wavelength_m / 2**(octaves / 2) .. wavelength_m * 2**(octaves / 2) [m], drawn by track seed in its
+    own random stream; at speed V it fluctuates at V / lambda [Hz]. area_m2 is the RMS force per
+    dynamic pressure [m^2]. The realisation n(x) travels with the rail as `TrackProfile.aero_n`.
+    """
+
+    area_m2: float
+    xi_m: float
+    wavelength_m: float
+    octaves: float = eqx.field(static=True, default=2.0)
+    air_density_kg_m3: float = AIR_DENSITY_KG_M3
+
+    def __check_init__(self):
+        for name in ("area_m2", "wavelength_m", "air_density_kg_m3", "xi_m"):
+            v = getattr(self, name)
+            if isinstance(v, (int, float)) and not (np.isfinite(v) and (v >= 0 if name != "xi_m" else True)):
+                raise ValueError(f"AeroFluctuation.{name} = {v}; expected a finite value" +
+                                 ("" if name == "xi_m" else " >= 0"))
+        if isinstance(self.wavelength_m, (int, float)) and self.wavelength_m <= 0:
+            raise ValueError(f"AeroFluctuation.wavelength_m = {self.wavelength_m}; expected > 0")
+        if not (np.isfinite(self.octaves) and self.octaves > 0):
+            raise ValueError(f"AeroFluctuation.octaves = {self.octaves}; expected > 0")
+
+    def spectrum(self):
+        """The unit-variance flat spectrum of n(x) over its wavelength band."""
+        half = 2.0 ** (self.octaves / 2)
+        return FlatSpectrum(self.wavelength_m / half, self.wavelength_m * half)
+
+    def realise(self, track, seeds, length_m, ds_m, x0_m):
+        """The batched track profiles `track` (synthesised on length_m, ds_m, x0_m [m]) with their aero
+        process drawn for `seeds` on the same grid."""
+        n = synthesize(self.spectrum(), length_m, ds_m, seeds, x0_m=x0_m, stream=AERO_STREAM)
+        return eqx.tree_at(lambda t: t.aero_n, track, n, is_leaf=lambda x: x is None)
+
+    def force_N(self, x_m, speed_m_s, track):
+        """Vertical force [N, up] at the body station whose track position is x_m [m], at speed_m_s [m/s]."""
+        if track.aero_n is None:
+            raise ValueError("AeroFluctuation: the track realisation has no aero process; build tracks with "
+                             "AeroFluctuation.realise (montecarlo and load_case do)")
+        q = 0.5 * self.air_density_kg_m3 * speed_m_s**2
+        return q * self.area_m2 * track.aero_n.height(x_m)

@@ -55,9 +55,16 @@ def window_tracks(case, window, seeds, ds_m=0.05, spectra=None):
     spectra = [case.spectrum] if spectra is None else list(spectra)
     if not spectra or any(sp is None for sp in spectra):
         raise ValueError("window_tracks: the case has no track spectrum and none was given; pass spectra or tracks")
-    length = window.vx_m_s * window.duration_s * 1.05 + 2 * window.margin_m
+    length = window_length_m(window)
     parts = [synthesize(sp, length, ds_m, seeds, x0_m=-window.margin_m) for sp in spectra]
+    if case.aero_fluctuation is not None:
+        parts = [case.aero_fluctuation.realise(p, seeds, length, ds_m, -window.margin_m) for p in parts]
     return parts[0] if len(parts) == 1 else jax.tree.map(lambda *a: jnp.concatenate(a), *parts)
+
+
+def window_length_m(window):
+    """Length [m] of a window's rail segment: the distance run with 5 % to spare, plus a margin at each end."""
+    return window.vx_m_s * window.duration_s * 1.05 + 2 * window.margin_m
 
 
 DESIGN_FIELDS = ("gap_m", "stiffness", "damping", "dmax_m", "exponent")
@@ -108,6 +115,34 @@ def window_rms(case, window, track, scheme, max_steps):
     _, ys, result, _ = solve.solve(c, y0, t0, t1, scheme, save, max_steps)
     i2 = ys[:, dynamics.AY2]
     return jnp.sqrt((i2[1] - i2[0]) / (window.duration_s - window.settle_s)), result._value
+
+
+def _diagnostic_outputs(t, y, case):
+    out = dynamics.outputs(t, y, case)
+    return jnp.stack([out["normal_N"][0], y[dynamics.TH]])
+
+
+def window_diagnostics(case, window, track, scheme, max_steps, threshold_N=1.0):
+    """Traceable contact statistics of the front slipper over one window's scored part, from every step.
+
+    Returns (numbers of contact onsets on the rail top and on the rail-head underside, the sum of
+    squared non-zero pressures [MPa^2] and the number of contact steps, max |F_n| [N], max |pitch|
+    [rad]) and the solver result code. Fixed steps weigh every step equally (as analysis.summarise)."""
+    c, y0, t0 = window_start(case, window, track)
+    t1 = t0 + window.duration_s
+    save = solve.SaveStepsFn(_diagnostic_outputs)
+    ts, ys, result, _ = solve.solve(c, y0, t0, t1, scheme, save, max_steps)
+    scored = jnp.isfinite(ts) & (ts >= t0 + window.settle_s)
+    fn, th = ys[:, 0], ys[:, 1]
+    state = jnp.where(scored, jnp.sign(fn) * (jnp.abs(fn) > threshold_N), 0.0)
+    prev = jnp.concatenate([jnp.zeros(1), state[:-1]])
+    onset = (state != 0) & (state != prev)
+    contact = state != 0
+    p = jnp.abs(fn) / c.slippers.area_m2[0] * 1e-6
+    stats = jnp.stack([jnp.sum(onset & (state > 0)), jnp.sum(onset & (state < 0)),
+                       jnp.sum(jnp.where(contact, p**2, 0.0)), jnp.sum(contact),
+                       jnp.max(jnp.where(scored, jnp.abs(fn), 0.0)), jnp.max(jnp.where(scored, jnp.abs(th), 0.0))])
+    return stats, result._value
 
 
 @eqx.filter_jit

@@ -232,3 +232,53 @@ def estimator_validation(gaps_mm, fd, fd_se, est, est_se, name):
     ax.legend()
     fig.tight_layout()
     return fig
+
+
+def identify_figures(result, out):
+    """Figures of an identification (identify.json's content): loss by generation, each target's residual
+    on the search and validation tracks, and the gap curve of the best point against the start."""
+    from pathlib import Path
+
+    out = Path(out)
+    gens = result["generations"]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    pts = result["points"]
+    ax.semilogy([p["generation"] for p in pts], [max(p["loss"], 1e-6) if np.isfinite(p["loss"]) else np.nan
+                                                  for p in pts], ".", color="0.6", label="points")
+    ax.semilogy([g["generation"] for g in gens], [max(g["best_loss"], 1e-6) for g in gens], "o-", label="best")
+    ax.set(xlabel="generation", ylabel="loss (sum of squared residuals)")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "loss_by_generation.png", dpi=120)
+    plt.close(fig)
+
+    rows_s = {r["statistic"]: r for r in result["best"]["residuals"]}
+    val = result["validation"][0]
+    rows_v = {r["statistic"]: r for r in val["residuals"]}
+    names = list(rows_s)
+    fig, ax = plt.subplots(figsize=(7, 0.45 * len(names) + 1.5))
+    y = np.arange(len(names))
+    ax.barh(y - 0.2, [np.clip(rows_s[n]["residual"], -10, 10) for n in names], 0.4, label="search tracks")
+    ax.barh(y + 0.2, [np.clip(rows_v[n]["residual"], -10, 10) if n in rows_v else np.nan for n in names], 0.4,
+            label="fresh tracks")
+    ax.axvspan(-1, 1, color="0.9")
+    ax.set_yticks(y, [f"{n}\n{rows_s[n]['target']}" for n in names], fontsize=7)
+    ax.set(xlabel="residual [tolerances or SE] (0: target met)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "targets.png", dpi=120)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for v, style in zip(result["validation"], ("o-", "s--")):
+        if v["curves"] is None:
+            continue
+        c = v["curves"]
+        ax.errorbar(c["gap_mm"], c["gap_mean_g"], yerr=c["gap_se_g"], fmt=style, capsize=3,
+                    label=f"{v['point']} ({result['validation_evaluation']['tracks']} fresh tracks)")
+    ax.axvline(1.9, color="k", lw=0.5, ls=":")
+    ax.set(xlabel="gap [mm]", ylabel="RMS front a_y at Mach 5 [g]")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "gap_curve.png", dpi=120)
+    plt.close(fig)

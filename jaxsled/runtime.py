@@ -22,6 +22,13 @@ def backend_started():
         return False
 
 
+def cores_allowed():
+    """Number of cores this process may run on (os.sched_getaffinity where the platform has it)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
 def pin(n_cores=1):
     """Restrict this process to its first n_cores allowed cores; returns the cores kept."""
     if backend_started():

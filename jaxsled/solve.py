@@ -156,6 +156,15 @@ class SaveSteps(eqx.Module):
         return diffrax.SaveAt(t0=True, steps=True)
 
 
+class SaveStepsFn(eqx.Module):
+    """Save fn(t, y, case) at every accepted step (a few outputs instead of the whole state)."""
+
+    fn: object = eqx.field(static=True)
+
+    def saveat(self, t0, t1):
+        return diffrax.SaveAt(steps=True, fn=self.fn)
+
+
 class SaveTimes(eqx.Module):
     """Save the state at given times [s] (for windows: RMS from the integrated state)."""
 

@@ -79,12 +79,120 @@ class TrackSpectrum(eqx.Module):
         in_short = (omega >= 2 * jnp.pi / self.short_band_max_m) & (omega <= 2 * jnp.pi / self.short_band_min_m)
         return self.scale * jnp.where(in_band, base, 0.0) + jnp.where(in_short, self.short_band_psd_m2_per_rad_m, 0.0)
 
+    @property
+    def shortest_wavelength_m(self):
+        return min(self.wavelength_min_m, self.short_band_min_m)
+
+    @property
+    def longest_wavelength_m(self):
+        return max(self.wavelength_max_m, self.short_band_max_m)
+
     def variance_m2(self, n=200_001):
         """Profile variance [m^2]: the integral of psd over its bands (trapezoid on a log grid)."""
-        lo = 2 * np.pi / max(self.wavelength_max_m, self.short_band_max_m)
-        hi = 2 * np.pi / min(self.wavelength_min_m, self.short_band_min_m)
-        om = np.geomspace(lo, hi, n)
-        return float(np.trapezoid(np.asarray(self.psd(om)), om))
+        return _variance(self, n)
+
+
+def _variance(spectrum, n):
+    om = np.geomspace(2 * np.pi / spectrum.longest_wavelength_m, 2 * np.pi / spectrum.shortest_wavelength_m, n)
+    return float(np.trapezoid(np.asarray(spectrum.psd(om)), om))
+
+
+def _check_edges(where, edges):
+    e = tuple(float(x) for x in edges)
+    if len(e) < 2 or not all(math.isfinite(x) and x > 0 for x in e) or any(b <= a for a, b in zip(e, e[1:])):
+        raise ValueError(f"{where}.edges_m = {list(e)}; expected at least two finite wavelengths [m] > 0, increasing")
+    return e
+
+
+class BandSpectrum(eqx.Module):
+    """A rail spectrum as independent band levels: a standard family's shape times one factor per band.
+
+    psd(Omega) = scales[b] * S_family(Omega) for 2 pi / edges_m[b+1] <= Omega < 2 pi / edges_m[b], so
+    long, mid and short waves can be set apart (the built-in families move all bands together).
+    edges_m: B + 1 increasing wavelengths [m]; scales: B factors >= 0 (traceable, for identification).
+    """
+
+    family: str = eqx.field(static=True, default="german_low")
+    edges_m: tuple = eqx.field(static=True, default=(0.4, 2.0, 10.0, 100.0))
+    scales: jax.Array = eqx.field(default=(1.0, 1.0, 1.0), converter=lambda v: jnp.asarray(v, dtype=jnp.float64))
+
+    def __check_init__(self):
+        if self.family not in FAMILIES:
+            raise ValueError(f"BandSpectrum.family = {self.family!r}; expected one of {FAMILIES}")
+        _check_edges("BandSpectrum", self.edges_m)
+        if self.scales.shape[-1:] != (len(self.edges_m) - 1,):
+            raise ValueError(f"BandSpectrum.scales: shape {self.scales.shape} for {len(self.edges_m) - 1} bands; "
+                             f"expected ({len(self.edges_m) - 1},)")
+        if not isinstance(self.scales, jax.core.Tracer):
+            v = np.asarray(self.scales)
+            if not np.all(np.isfinite(v) & (v >= 0)):
+                raise ValueError(f"BandSpectrum.scales = {v.tolist()}; expected finite factors >= 0")
+
+    @property
+    def shortest_wavelength_m(self):
+        return self.edges_m[0]
+
+    @property
+    def longest_wavelength_m(self):
+        return self.edges_m[-1]
+
+    def psd(self, omega):
+        """One-sided PSD [m^2/(rad/m)] at angular wavenumber omega [rad/m]."""
+        omega = jnp.asarray(omega)
+        safe = jnp.where(omega > 0, omega, 1.0)
+        base = fra_psd(safe, int(self.family[3:])) if self.family.startswith("fra") else german_psd(safe, self.family)
+        out = jnp.zeros_like(base)
+        for b, (lo, hi) in enumerate(zip(self.edges_m, self.edges_m[1:])):
+            top = omega <= 2 * jnp.pi / lo if b == 0 else omega < 2 * jnp.pi / lo
+            out = out + jnp.where((omega >= 2 * jnp.pi / hi) & top, self.scales[..., b] * base, 0.0)
+        return out
+
+    def band_rms_m(self, n=20_001):
+        """RMS height [m] contributed by each band (the square root of its PSD integral)."""
+        out = []
+        for lo, hi in zip(self.edges_m, self.edges_m[1:]):
+            om = np.geomspace(2 * np.pi / hi, 2 * np.pi / lo, n)
+            out.append(float(np.sqrt(np.trapezoid(np.asarray(self.psd(om)), om))))
+        return np.array(out)
+
+    def variance_m2(self, n=200_001):
+        """Profile variance [m^2]: the integral of psd over its bands (trapezoid on a log grid)."""
+        return _variance(self, n)
+
+
+def band_equivalent(spectrum, edges_m=(0.4, 2.0, 10.0, 100.0), family="german_low", n=20_001):
+    """The BandSpectrum with the same variance as `spectrum` in each band of edges_m (a family's shape inside)."""
+    base = BandSpectrum(family, tuple(edges_m), np.ones(len(edges_m) - 1))
+    scales = []
+    for lo, hi in zip(edges_m, edges_m[1:]):
+        om = np.geomspace(2 * np.pi / hi, 2 * np.pi / lo, n)
+        scales.append(np.trapezoid(np.asarray(spectrum.psd(om)), om) / np.trapezoid(np.asarray(base.psd(om)), om))
+    return BandSpectrum(family, tuple(edges_m), np.asarray(scales))
+
+
+class FlatSpectrum(eqx.Module):
+    """A unit-variance flat (white) spectrum over a wavelength band [m]: psd = 1 / (Omega_hi - Omega_lo).
+
+    Used for dimensionless random processes fixed along the track (the aero fluctuation's n(x))."""
+
+    wavelength_min_m: float
+    wavelength_max_m: float
+
+    @property
+    def shortest_wavelength_m(self):
+        return self.wavelength_min_m
+
+    @property
+    def longest_wavelength_m(self):
+        return self.wavelength_max_m
+
+    def psd(self, omega):
+        omega = jnp.asarray(omega)
+        lo, hi = 2 * jnp.pi / self.wavelength_max_m, 2 * jnp.pi / self.wavelength_min_m
+        return jnp.where((omega >= lo) & (omega <= hi), 1.0 / (hi - lo), 0.0)
+
+    def variance_m2(self, n=200_001):
+        return _variance(self, n)
 
 
 class TrackProfile(eqx.Module):
@@ -99,6 +207,7 @@ class TrackProfile(eqx.Module):
     ds_m: jax.Array
     heights_m: jax.Array
     coeffs: jax.Array  # (..., n - 1, 4): h = c0 + c1 t + c2 t^2 + c3 t^3, t in [0, 1] across a cell
+    aero_n: "TrackProfile | None" = None  # the bed's dimensionless aero process n(x) of this realisation, if any
 
     @property
     def length_m(self):
@@ -155,28 +264,54 @@ def _synthesize_one(key, psd_vals, domega, n):
     return jnp.fft.irfft(coeffs, n=n)
 
 
-def synthesize(spectrum: TrackSpectrum, length_m, ds_m, seeds, x0_m=0.0):
+def synthesize(spectrum, length_m, ds_m, seeds, x0_m=0.0, stream=0):
     """Profiles [m] for each integer seed, batched: heights of shape (len(seeds), n) as one TrackProfile.
 
-    The synthesis grid is periodic with period n ds_m; its variance equals the discretised PSD
-    integral exactly (random phases, deterministic amplitudes).
+    spectrum: a TrackSpectrum, BandSpectrum or FlatSpectrum (its numbers may be traced). The
+    synthesis grid is periodic with period n ds_m; its variance equals the discretised PSD integral
+    exactly (random phases, deterministic amplitudes). stream: an independent random stream of the
+    same seed (0: the rail; other processes drawn by track seed use their own stream).
     """
     if not (length_m > 0 and ds_m > 0):
         raise ValueError(f"synthesize: length_m = {length_m}, ds_m = {ds_m}; expected both > 0")
-    if ds_m > spectrum.wavelength_min_m / 4 or ds_m > spectrum.short_band_min_m / 4:
+    shortest = spectrum.shortest_wavelength_m
+    if not isinstance(shortest, jax.core.Tracer) and ds_m > shortest / 4:
         raise ValueError(
             f"synthesize: ds_m = {ds_m} m does not resolve the shortest wavelength "
-            f"({min(spectrum.wavelength_min_m, spectrum.short_band_min_m)} m); expected ds_m <= wavelength / 4"
+            f"({shortest} m); expected ds_m <= wavelength / 4"
         )
     n = int(math.ceil(length_m / ds_m)) + 1
     n += n % 2
-    seeds = np.atleast_1d(np.asarray(seeds))
+    seeds = check_seeds(seeds) if not isinstance(seeds, jax.Array) else seeds
     omega = 2 * np.pi * np.fft.rfftfreq(n, d=ds_m)
     domega = 2 * np.pi / (n * ds_m)
     psd_vals = spectrum.psd(jnp.asarray(omega))
     keys = jax.vmap(jax.random.key)(jnp.asarray(seeds, dtype=jnp.uint32))
+    if stream:
+        keys = jax.vmap(lambda k: jax.random.fold_in(k, stream))(keys)
     heights = jax.vmap(_synthesize_one, in_axes=(0, None, None, None))(keys, psd_vals, domega, n)
     return profile_from_heights(heights, ds_m, x0_m)
+
+
+def check_seeds(seeds, name="seeds"):
+    """Track seeds as a 1-D int64 array, each an integer in 0 .. 2**32 - 1, without repeats."""
+    raw = np.atleast_1d(np.asarray(seeds))
+    if raw.ndim != 1 or raw.size == 0:
+        raise ValueError(f"{name}: shape {raw.shape}; expected a non-empty 1-D list of integers")
+    if raw.dtype.kind not in "iu":
+        f = raw.astype(float)
+        if not np.all(np.isfinite(f) & (f == np.round(f))):
+            bad = raw[~(np.isfinite(f) & (f == np.round(f)))][0]
+            raise ValueError(f"{name}: {bad!r} is not an integer; expected integer seeds in 0..2**32-1")
+        raw = f.astype(np.int64)
+    out = raw.astype(np.int64) if raw.dtype.kind == "i" or raw.max() < 2**63 else raw
+    if np.any(out < 0) or np.any(out > 2**32 - 1):
+        bad = out[(out < 0) | (out > 2**32 - 1)][0]
+        raise ValueError(f"{name}: {bad} is outside 0..2**32-1 (seeds are 32-bit; larger values would alias)")
+    vals, counts = np.unique(out, return_counts=True)
+    if np.any(counts > 1):
+        raise ValueError(f"{name}: repeated seeds {vals[counts > 1].tolist()}; expected distinct seeds")
+    return out
 
 
 def detrend(x_m, h_m):

@@ -1,0 +1,80 @@
+"""The shared command-line helper of the experiments: common flags, checks before any compile, runtime setup.
+
+Every job builds its parser with `parser(...)`, validates with `check(...)` before it touches JAX,
+and calls `start(args)` to set the runtime: XLA host devices (one per allowed core, so a batch is
+split over the cores by `jax.sharding`) and float64. Process-wide settings are made only here,
+in command-line entry points, never on importing the package.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+SCHEMES = ("symplectic_euler", "rk4")
+
+
+def parser(doc, out_default, case=True, seed=None, tracks=None, scheme=False, quick=True):
+    """An ArgumentParser with the shared flags: --out, --case, --seed, --tracks, --scheme, --quick, --quiet."""
+    p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", type=Path, default=Path(out_default), help="output folder (default %(default)s)")
+    if case:
+        p.add_argument("--case", default="dang2022", help="case folder or built-in name (default %(default)s)")
+    if seed is not None:
+        p.add_argument("--seed", type=int, default=seed, help="first track seed (default %(default)s)")
+    if tracks is not None:
+        p.add_argument("--tracks", type=int, default=tracks, help="track seeds (default %(default)s)")
+    if scheme:
+        p.add_argument("--scheme", default=None, choices=SCHEMES, help="solver scheme (default: the package's)")
+    if quick:
+        p.add_argument("--quick", action="store_true", help="a small smoke-test run")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    return p
+
+
+def check(p, a):
+    """Validate the shared flags before any compile; p.error (exit 2) names the flag and the value."""
+    if getattr(a, "seed", None) is not None and not 0 <= a.seed <= 2**32 - 1:
+        p.error(f"--seed {a.seed}: expected an integer seed in 0..2**32-1")
+    if getattr(a, "tracks", None) is not None and a.tracks < 2:
+        p.error(f"--tracks {a.tracks}: expected at least 2")
+    if getattr(a, "case", None) is not None:
+        from jaxsled.case import case_folder
+
+        try:
+            a.case_folder = case_folder(a.case)
+        except FileNotFoundError as err:
+            p.error(f"--case {a.case}: {err}")
+    out = a.out
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        p.error(f"--out {out}: cannot write there ({err.strerror})")
+    return a
+
+
+def start(a=None, devices="cores"):
+    """Set the runtime of a command-line job before JAX starts: one XLA host device per allowed core
+    (devices="cores"), single-threaded XLA operations on each, and float64. Returns the device count."""
+    from jaxsled import runtime
+
+    n = 1
+    if devices == "cores" and not runtime.backend_started():
+        n = runtime.cores_allowed()
+        runtime.host_devices(n)
+        flags = os.environ.get("XLA_FLAGS", "")
+        if "xla_cpu_multi_thread_eigen" not in flags:
+            os.environ["XLA_FLAGS"] = flags + " --xla_cpu_multi_thread_eigen=false"
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    return n
+
+
+def log_fn(a):
+    """print, or nothing with --quiet."""
+    return (lambda *args, **kw: None) if getattr(a, "quiet", False) else (lambda *args, **kw: print(*args, flush=True))

@@ -1,0 +1,80 @@
+"""Identify a case's unpublished inputs from target statistics: CMA-ES over parameter paths, each
+generation one batched Monte-Carlo evaluation on common track seeds, checkpointed and resumable.
+
+Default: the built-in paper case against the paper's statistics (jaxsled/data/targets/dang2022.json)
+over the unknowns of jaxsled/data/targets/dang2022_parameters.json. The best point is then
+re-evaluated on track seeds the search did not use (--validation-tracks, 7 gaps), beside the
+starting case. Writes identify.json (every point with its statistics and loss, the best point, each
+target's residual on the search and the validation seeds), figures (loss by generation, targets
+against their values, the gap curve of the best point against the start), and the identified case
+as a folder that load_case reads (case/).
+
+    python -m experiments.identify_case [--targets FILE] [--parameters FILE] [--case DIR] [--budget N]
+                                        [--out DIR] [--resume] [--quick]
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from experiments import _cli
+
+DATA = Path(__file__).resolve().parents[1] / "jaxsled" / "data" / "targets"
+VALIDATION_GAPS_MM = (1.0, 1.3, 1.6, 1.9, 2.2, 2.5, 2.9)
+
+
+def main(argv=None):
+    p = _cli.parser(__doc__, "out/identify_case")
+    p.add_argument("--targets", type=Path, default=DATA / "dang2022.json", help="targets file (default: the paper's)")
+    p.add_argument("--parameters", type=Path, default=DATA / "dang2022_parameters.json", help="unknowns file")
+    p.add_argument("--budget", type=int, default=240, help="points to evaluate (default %(default)s)")
+    p.add_argument("--popsize", type=int, default=12, help="CMA-ES population (default %(default)s)")
+    p.add_argument("--sigma", type=float, default=0.25, help="initial CMA-ES step in unit coordinates")
+    p.add_argument("--seed", type=int, default=0, help="seed of the search (default %(default)s)")
+    p.add_argument("--validation-tracks", type=int, default=128, help="fresh track seeds for the best point")
+    p.add_argument("--resume", action="store_true", help="continue the checkpoint in --out")
+    a = p.parse_args(argv)
+    _cli.check(p, a)
+    if a.popsize < 2 or a.budget < a.popsize:
+        p.error(f"--budget {a.budget}, --popsize {a.popsize}: expected popsize >= 2 and budget >= popsize")
+    if not 0 < a.sigma <= 1:
+        p.error(f"--sigma {a.sigma}: expected 0 < sigma <= 1 (unit coordinates)")
+    if a.validation_tracks < 4:
+        p.error(f"--validation-tracks {a.validation_tracks}: expected at least 4")
+    from jaxsled import identify
+
+    try:
+        evaluation, targets = identify.load_targets(a.targets)
+        parameters = identify.load_parameters(a.parameters)
+    except ValueError as err:
+        p.error(str(err))
+    checkpoint = a.out / "checkpoint.pkl"
+    if checkpoint.exists() and not a.resume:
+        p.error(f"--out {a.out}: holds a checkpoint of an earlier search; pass --resume to continue it or "
+                "choose another --out")
+    if a.quick:
+        evaluation = evaluation.with_tracks(4, evaluation.first_seed)
+        a.budget, a.popsize, a.validation_tracks = 4, 2, 4
+    _cli.start(a)
+    import jaxsled
+    from jaxsled import plots, records
+
+    case = jaxsled.load_case(a.case_folder)
+    result, best_case, start_case = identify.job(
+        case, parameters, targets, evaluation, a.budget, checkpoint, validation_tracks=a.validation_tracks,
+        validation_gaps_mm=VALIDATION_GAPS_MM, popsize=a.popsize, sigma0=a.sigma, seed=a.seed, resume=a.resume,
+        log=_cli.log_fn(a))
+    prov = records.provenance(a.case_folder, case.name, seeds=evaluation.seeds, targets_file=a.targets.name,
+                              parameters_file=a.parameters.name)
+    records.write_json(a.out / "identify.json", result, prov)
+    jaxsled.case.save_case(best_case, a.out / "case", template=a.case_folder,
+                           description=f"identified from {a.targets.name} by experiments.identify_case "
+                                       f"(loss {result['best']['loss']:.4g}); see identify.json")
+    plots.identify_figures(result, a.out)
+    v = result["validation"][0]
+    print(f"best loss {result['best']['loss']:.4g} on the search tracks, {v['loss']:.4g} on {a.validation_tracks} "
+          f"fresh tracks; {result['evaluations']} points in {result['search_wall_s']:.0f} s; wrote {a.out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,548 @@
+"""Identification: find the case parameters whose simulated statistics match target statistics.
+
+Unknowns are `params.Parameter`s (a path into the case, bounds, a log scale, possibly a factor on
+the case's own values). Targets are statistics with a value and a tolerance, or bounds; a
+targets file (JSON, format below) also fixes the `Evaluation`: which Mach-5 gaps, speeds and track
+seeds the statistics are computed on. Every statistic comes from Monte-Carlo windows with common
+random numbers (the same track seeds for every point, every gap and every speed) and carries a
+standard error where one exists. The search is CMA-ES (the `cmaes` library: a small, well-kept
+NumPy implementation whose ask/tell loop lets each generation run as one batched, compiled
+evaluation of all its points; its state pickles, so a search checkpoints every generation and
+resumes bit for bit).
+
+Targets file::
+
+    {"evaluation": {"tracks": 40, "first_seed": 100000, "gaps_mm": [1.0, 1.45, 1.9, 2.4, 2.9],
+                    "reference_gap_mm": 1.9, "speeds_m_s": [800, 1100, 1400], "diagnostic_tracks": 8},
+     "targets": [{"statistic": "rms_ay_g", "value": 65.3, "tolerance": 9.8, "source": "..."},
+                 {"statistic": "gap_min_mm", "lower": 1.65, "upper": 2.15, "tolerance": 0.1},
+                 {"statistic": "gap_rise_large_g", "lower_se": 3, "at_tracks": 128}, ...]}
+
+A target is `value` with `tolerance` (residual (x - value) / sqrt(tolerance^2 + se^2)), or `lower`
+and/or `upper` with `tolerance` (the distance outside the interval in the same units), or
+`lower_se` (x must exceed lower_se standard errors of the mean as they would be on `at_tracks`
+tracks; residual in those standard errors). `weight` (default 1) multiplies the squared residual.
+The loss is the sum of weighted squared residuals. Statistics: see `STATISTICS`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import pickle
+import time
+from pathlib import Path
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import montecarlo, params, solve
+from .loads import G_M_S2
+from .montecarlo import Window
+from .track import synthesize
+
+STATISTICS = {
+    "rms_ay_g": "RMS front-slipper a_y [g] in the Mach-5 window (centred on 1700 m/s) at the reference gap",
+    "rms_speed_r2": "R^2 of the straight line through the RMS a_y [g] of the speed windows and the Mach-5 window "
+                    "(signed: negative when the RMS falls with speed)",
+    "gap_min_mm": "gap [mm] of the minimum of the mean RMS against gap (vertex of the parabola through the lowest "
+                  "point and its neighbours); its SE and 90 % interval from a bootstrap over tracks",
+    "gap_rise_small_g": "mean paired difference RMS(smallest gap) - RMS(reference gap) [g]",
+    "gap_rise_large_g": "mean paired difference RMS(largest gap) - RMS(reference gap) [g]",
+    "contact_sign_ratio_mach5": "front-slipper contact onsets on the rail top / on the rail-head underside in the "
+                                "Mach-5 windows (above Mach 4)",
+    "pressure_rms_mach5_MPa": "RMS of the non-zero front-slipper pressure [MPa] in the Mach-5 windows",
+    "max_front_force_N": "median over the diagnostic windows of the max |F_n| at the front slipper [N] "
+                         "(a window proxy of the whole run's max)",
+    "max_pitch_deg": "median over the diagnostic windows of the max |pitch| [deg] (a window proxy)",
+}
+
+
+MACH5_WINDOW_SPEED_M_S = 1700.0  # the speed the default Window is centred on (montecarlo.Window)
+
+
+class Evaluation(eqx.Module):
+    """Where the statistics are computed: Mach-5 gaps [m], speed windows, track seeds."""
+
+    gaps_m: tuple = eqx.field(static=True, default=(1.0e-3, 1.45e-3, 1.9e-3, 2.4e-3, 2.9e-3))
+    reference_gap_m: float = eqx.field(static=True, default=1.9e-3)
+    speeds_m_s: tuple = eqx.field(static=True, default=(800.0, 1100.0, 1400.0))
+    tracks: int = eqx.field(static=True, default=40)
+    first_seed: int = eqx.field(static=True, default=100_000)
+    diagnostic_tracks: int = eqx.field(static=True, default=8)
+    window: Window = Window()
+
+    def __check_init__(self):
+        g = np.asarray(self.gaps_m)
+        if g.size < 3 or np.any(np.diff(g) <= 0) or g[0] <= 0:
+            raise ValueError(f"evaluation.gaps_mm = {(g * 1e3).tolist()}; expected at least 3 increasing gaps > 0")
+        if g.max() > 0.02:
+            raise ValueError(f"evaluation.gaps_mm: {g.max() * 1e3} mm; a gap above 20 mm is implausible "
+                             "(the file gives gaps in mm)")
+        if not np.any(np.isclose(g, self.reference_gap_m)):
+            raise ValueError(f"evaluation.reference_gap_mm = {self.reference_gap_m * 1e3}; expected one of the gaps")
+        if self.tracks < 2 or not (1 <= self.diagnostic_tracks <= self.tracks):
+            raise ValueError(f"evaluation: tracks = {self.tracks}, diagnostic_tracks = {self.diagnostic_tracks}; "
+                             "expected tracks >= 2 and 1 <= diagnostic_tracks <= tracks")
+        if not (0 <= self.first_seed and self.first_seed + self.tracks <= 2**32):
+            raise ValueError(f"evaluation.first_seed = {self.first_seed}; expected seeds inside 0..2**32-1")
+
+    @property
+    def seeds(self):
+        return np.arange(self.first_seed, self.first_seed + self.tracks)
+
+    @property
+    def reference_index(self):
+        return int(np.argmin(np.abs(np.asarray(self.gaps_m) - self.reference_gap_m)))
+
+    def with_tracks(self, tracks, first_seed):
+        return Evaluation(self.gaps_m, self.reference_gap_m, self.speeds_m_s, int(tracks), int(first_seed),
+                          min(self.diagnostic_tracks, int(tracks)), self.window)
+
+
+class Target(eqx.Module):
+    """One target statistic (see the module docstring for the residual of each form)."""
+
+    statistic: str = eqx.field(static=True)
+    value: float | None = eqx.field(static=True, default=None)
+    lower: float | None = eqx.field(static=True, default=None)
+    upper: float | None = eqx.field(static=True, default=None)
+    tolerance: float | None = eqx.field(static=True, default=None)
+    lower_se: float | None = eqx.field(static=True, default=None)
+    at_tracks: int | None = eqx.field(static=True, default=None)
+    weight: float = eqx.field(static=True, default=1.0)
+    source: str = eqx.field(static=True, default="")
+
+    def __check_init__(self):
+        if self.statistic not in STATISTICS:
+            raise ValueError(f"target statistic {self.statistic!r}; expected one of {sorted(STATISTICS)}")
+        forms = [self.value is not None, self.lower is not None or self.upper is not None, self.lower_se is not None]
+        if sum(forms) != 1:
+            raise ValueError(f"target {self.statistic}: give exactly one of value, lower/upper, lower_se")
+        for k in ("value", "lower", "upper", "tolerance", "lower_se", "weight"):
+            v = getattr(self, k)
+            if v is not None and not math.isfinite(v):
+                raise ValueError(f"target {self.statistic}: {k} = {v}; expected a finite number")
+        if (forms[0] or forms[1]) and not (self.tolerance is not None and self.tolerance > 0):
+            raise ValueError(f"target {self.statistic}: tolerance = {self.tolerance}; expected a number > 0")
+        if self.lower is not None and self.upper is not None and not self.lower < self.upper:
+            raise ValueError(f"target {self.statistic}: lower = {self.lower} >= upper = {self.upper}")
+        if self.weight < 0:
+            raise ValueError(f"target {self.statistic}: weight = {self.weight}; expected >= 0")
+        if self.at_tracks is not None and self.at_tracks < 2:
+            raise ValueError(f"target {self.statistic}: at_tracks = {self.at_tracks}; expected >= 2")
+
+    def residual(self, x, se, tracks):
+        """Signed residual in tolerances (combined with the statistic's SE), 0 inside an interval."""
+        se = 0.0 if se is None or not np.isfinite(se) else float(se)
+        if not np.isfinite(x):
+            return float("inf")
+        if self.lower_se is not None:
+            se_n = se * math.sqrt(tracks / (self.at_tracks or tracks))
+            need = self.lower_se * se_n
+            return 0.0 if x >= need else (need - x) / max(se_n, 1e-12)
+        scale = math.sqrt(self.tolerance**2 + se**2)
+        if self.value is not None:
+            return (x - self.value) / scale
+        if self.lower is not None and x < self.lower:
+            return (x - self.lower) / scale
+        if self.upper is not None and x > self.upper:
+            return (x - self.upper) / scale
+        return 0.0
+
+    def describe(self):
+        if self.value is not None:
+            return f"{self.value:g} +- {self.tolerance:g}"
+        if self.lower_se is not None:
+            return f">= {self.lower_se:g} SE on {self.at_tracks} tracks"
+        lo = "" if self.lower is None else f">= {self.lower:g}"
+        hi = "" if self.upper is None else f"<= {self.upper:g}"
+        return " and ".join(x for x in (lo, hi) if x) + f" (tolerance {self.tolerance:g})"
+
+
+EVALUATION_KEYS = ("tracks", "first_seed", "gaps_mm", "reference_gap_mm", "speeds_m_s", "diagnostic_tracks")
+TARGET_KEYS = ("statistic", "value", "lower", "upper", "tolerance", "lower_se", "at_tracks", "weight", "source")
+
+
+def _strict(where, d, allowed):
+    from .case import _check_keys
+
+    _check_keys(where, d, allowed)
+
+
+def load_targets(path):
+    """(Evaluation, [Target]) from a targets file (strict keys; every error names the file and field)."""
+    path = Path(path)
+    try:
+        spec = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: invalid JSON ({err})") from err
+    except OSError as err:
+        raise ValueError(f"{path}: cannot read the targets file ({err.strerror})") from err
+    try:
+        return targets_from_dict(spec)
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from None
+
+
+def targets_from_dict(spec):
+    """(Evaluation, [Target]) from the parsed targets object."""
+    _strict("targets file", spec, ("evaluation", "targets", "description"))
+    ev = spec.get("evaluation", {})
+    _strict("evaluation", ev, EVALUATION_KEYS)
+    for k, v in ev.items():
+        vals = v if isinstance(v, list) else [v]
+        if any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in vals):
+            raise ValueError(f"evaluation.{k} = {v!r}; expected numbers")
+    for k in ("tracks", "first_seed", "diagnostic_tracks"):
+        if k in ev and ev[k] != int(ev[k]):
+            raise ValueError(f"evaluation.{k} = {ev[k]}; expected an integer")
+    d = Evaluation()
+    evaluation = Evaluation(
+        tuple(float(g) * 1e-3 for g in ev.get("gaps_mm", np.asarray(d.gaps_m) * 1e3)),
+        float(ev.get("reference_gap_mm", d.reference_gap_m * 1e3)) * 1e-3,
+        tuple(float(v) for v in ev.get("speeds_m_s", d.speeds_m_s)), int(ev.get("tracks", d.tracks)),
+        int(ev.get("first_seed", d.first_seed)), int(ev.get("diagnostic_tracks", d.diagnostic_tracks)))
+    raw = spec.get("targets")
+    if not isinstance(raw, list) or not raw:
+        raise ValueError("targets: expected a non-empty list of target objects")
+    targets = []
+    for i, t in enumerate(raw):
+        _strict(f"targets[{i}]", t, TARGET_KEYS)
+        if "statistic" not in t:
+            raise ValueError(f"targets[{i}]: missing 'statistic'")
+        for k in TARGET_KEYS[1:-1]:
+            if k in t and (isinstance(t[k], bool) or not isinstance(t[k], (int, float))):
+                raise ValueError(f"targets[{i}].{k} = {t[k]!r}; expected a number")
+        try:
+            targets.append(Target(**{k: (int(v) if k == "at_tracks" else v if k in ("statistic", "source")
+                                         else float(v)) for k, v in t.items()}))
+        except ValueError as err:
+            raise ValueError(f"targets[{i}]: {err}") from None
+    return evaluation, targets
+
+
+# --------------------------------------------------------------------------- the batched evaluation
+
+
+def speed_windows(evaluation, ts, vx):
+    """Windows centred on each speed of the evaluation in a run with speed vx(ts) [m/s]."""
+    w = evaluation.window
+    return [Window.centred(ts, vx, v, w.duration_s, w.settle_s, w.margin_m) for v in evaluation.speeds_m_s]
+
+
+def _stack(windows):
+    return jax.tree.map(lambda *a: jnp.asarray(a, dtype=jnp.float64), *windows)
+
+
+@eqx.filter_jit
+def _batch(case, parameters, points, seeds, configs, evaluation, scheme, n_steps, n_diag):
+    """RMS [m/s^2] (P, C, S) for every point x config (gap, window) x seed, and diagnostics (P, S_d, 6)."""
+    gaps, windows = configs
+    w5 = evaluation.window
+    length = max(montecarlo.window_length_m(w5), 2 * w5.margin_m + 1.05 * w5.duration_s * float(w5.vx_m_s))
+    ds = 0.05
+    ref = evaluation.reference_gap_m
+
+    def one_point(x):
+        c = params.apply_parameters(case, parameters, x)
+        tracks = synthesize(c.spectrum, length, ds, seeds, x0_m=-w5.margin_m)
+        if c.aero_fluctuation is not None:
+            tracks = c.aero_fluctuation.realise(tracks, seeds, length, ds, -w5.margin_m)
+
+        def rms(gap, window, track):
+            return montecarlo.window_rms(c.with_gap(gap), window, track, scheme, n_steps)
+
+        per_config = jax.vmap(jax.vmap(rms, in_axes=(None, None, 0)), in_axes=(0, 0, None))(gaps, windows, tracks)
+        diag_tracks = jax.tree.map(lambda a: a[: evaluation.diagnostic_tracks], tracks)
+        diag = jax.vmap(lambda tr: montecarlo.window_diagnostics(c.with_gap(ref), w5, tr, scheme, n_diag))(diag_tracks)
+        return per_config, diag
+
+    return jax.vmap(one_point)(points)
+
+
+def evaluate_points(case, parameters, points, evaluation, speed_wins, scheme=None, devices=None):
+    """Raw Monte-Carlo output for parameter points (P, k) in SI: rms_g (P, C, S), diag (P, S_d, 6).
+
+    Configs are the evaluation's gaps in the Mach-5 window, then its speed windows at the reference
+    gap. The points are split over the local devices (padded to a multiple of their number)."""
+    scheme = solve.DEFAULT_SCHEME() if scheme is None else scheme
+    pts = np.atleast_2d(np.asarray(points, dtype=np.float64))
+    devices = jax.devices() if devices is None else devices
+    n_dev = len(devices)
+    pad = (-pts.shape[0]) % n_dev
+    padded = np.concatenate([pts, np.repeat(pts[-1:], pad, axis=0)]) if pad else pts
+    x = jnp.asarray(padded)
+    if n_dev > 1:
+        from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+        x = jax.device_put(x, NamedSharding(Mesh(np.array(devices), ("points",)), PartitionSpec("points")))
+    w5 = evaluation.window
+    gaps = np.r_[np.asarray(evaluation.gaps_m), np.full(len(speed_wins), evaluation.reference_gap_m)]
+    wins = _stack([w5] * len(evaluation.gaps_m) + list(speed_wins))
+    n = solve.bucket_steps(scheme.max_steps(w5.duration_s))
+    (rms, codes), (diag, dcodes) = _batch(case, tuple(parameters), x, jnp.asarray(evaluation.seeds, dtype=jnp.uint32),
+                                          (jnp.asarray(gaps), wins), evaluation, scheme, n, n)
+    rms, codes = np.asarray(rms)[: pts.shape[0]] / G_M_S2, np.asarray(codes)[: pts.shape[0]]
+    diag, dcodes = np.asarray(diag)[: pts.shape[0]], np.asarray(dcodes)[: pts.shape[0]]
+    failed = (codes != 0).any(axis=(1, 2)) | (dcodes != 0).any(axis=1) | ~np.isfinite(rms).all(axis=(1, 2))
+    return dict(rms_g=rms, diag=diag, failed=failed)
+
+
+# --------------------------------------------------------------------------- statistics and loss
+
+
+def _vertex_mm(gaps_mm, curve):
+    """Gap [mm] of the minimum: the vertex of the parabola through the lowest point and its neighbours."""
+    i = int(np.argmin(curve))
+    if i == 0 or i == len(curve) - 1:
+        return float(gaps_mm[i])
+    x, y = gaps_mm[i - 1:i + 2], curve[i - 1:i + 2]
+    a, b, _ = np.polyfit(x, y, 2)
+    return float(np.clip(-b / (2 * a), x[0], x[2])) if a > 0 else float(gaps_mm[i])
+
+
+def gap_minimum(gaps_mm, values_g, n_boot=400, seed=0):
+    """Minimum of the mean RMS curve over gaps, from per-track values (G, S): (gap_mm, se, 90 % interval)."""
+    gaps_mm, v = np.asarray(gaps_mm, dtype=float), np.asarray(values_g, dtype=float)
+    best = _vertex_mm(gaps_mm, v.mean(axis=1))
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, v.shape[1], size=(n_boot, v.shape[1]))
+    boots = np.array([_vertex_mm(gaps_mm, v[:, k].mean(axis=1)) for k in idx])
+    return best, float(boots.std(ddof=1)), (float(np.percentile(boots, 5)), float(np.percentile(boots, 95)))
+
+
+def statistics(raw, evaluation, speed_wins):
+    """{statistic: (value, se)} for each point of `raw` (from evaluate_points), plus the curves."""
+    from .montecarlo import mean_and_se, ratio_of_means
+
+    G = len(evaluation.gaps_m)
+    gaps_mm = np.asarray(evaluation.gaps_m) * 1e3
+    r = evaluation.reference_index
+    out = []
+    for p in range(raw["rms_g"].shape[0]):
+        if raw["failed"][p]:
+            out.append(None)
+            continue
+        v = raw["rms_g"][p]
+        gm, gse = mean_and_se(v[:G], axis=1)
+        stats = {}
+        stats["rms_ay_g"] = (float(gm[r]), float(gse[r]))
+        sp_v = np.r_[np.asarray(evaluation.speeds_m_s), MACH5_WINDOW_SPEED_M_S]
+        sp_r = np.r_[v[G:].mean(axis=1), gm[r]]
+        fit = np.polyfit(sp_v, sp_r, 1)
+        resid = sp_r - np.polyval(fit, sp_v)
+        r2 = 1.0 - np.sum(resid**2) / max(np.sum((sp_r - sp_r.mean()) ** 2), 1e-300)
+        stats["rms_speed_r2"] = (float(np.sign(fit[0]) * r2), None)
+        gmin, gmin_se, gmin_ci = gap_minimum(gaps_mm, v[:G])
+        stats["gap_min_mm"] = (gmin, gmin_se)
+        d_small, se_small = mean_and_se(v[0] - v[r])
+        d_large, se_large = mean_and_se(v[G - 1] - v[r])
+        stats["gap_rise_small_g"] = (float(d_small), float(se_small))
+        stats["gap_rise_large_g"] = (float(d_large), float(se_large))
+        dg = raw["diag"][p]
+        if dg[:, 1].sum() > 0 and dg.shape[0] > 1:
+            ratio, ratio_se = ratio_of_means(dg[:, 0], dg[:, 1])
+        else:
+            ratio, ratio_se = (float("inf") if dg[:, 0].sum() > 0 else float("nan")), None
+        stats["contact_sign_ratio_mach5"] = (ratio, ratio_se)
+        stats["pressure_rms_mach5_MPa"] = (float(np.sqrt(dg[:, 2].sum() / max(dg[:, 3].sum(), 1.0))), None)
+        stats["max_front_force_N"] = (float(np.median(dg[:, 4])), None)
+        stats["max_pitch_deg"] = (float(np.degrees(np.median(dg[:, 5]))), None)
+        curves = dict(gap_mm=gaps_mm.tolist(), gap_mean_g=gm.tolist(), gap_se_g=gse.tolist(),
+                      gap_min_ci_mm=list(gmin_ci), speed_m_s=sp_v.tolist(), speed_rms_g=sp_r.tolist())
+        out.append(dict(stats=stats, curves=curves))
+    return out
+
+
+def loss(stats, targets, tracks):
+    """(total loss, [(statistic, value, se, residual)]) of one point's statistics against the targets."""
+    if stats is None:
+        return float("inf"), []
+    rows, total = [], 0.0
+    for t in targets:
+        x, se = stats["stats"][t.statistic]
+        res = t.residual(x, se, tracks)
+        total += t.weight * res**2
+        rows.append(dict(statistic=t.statistic, value=x, se=se, residual=res, target=t.describe()))
+    return float(total), rows
+
+
+# --------------------------------------------------------------------------- the search
+
+
+def _atomic_write_bytes(path, data):
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_bytes(data)
+    tmp.replace(path)
+
+
+def search(case, parameters, targets, evaluation, budget, checkpoint, x0=None, sigma0=0.25, popsize=None, seed=0,
+           speed_wins=None, scheme=None, resume=False, log=print, stop_after=None):
+    """CMA-ES over the unit box of `parameters`; each generation one batched `evaluate_points` call.
+
+    budget: number of points to evaluate (whole generations); checkpoint: a file rewritten
+    atomically after every generation (the optimiser's state and every point evaluated); with
+    resume=True an existing checkpoint is continued, and the result is the same as without the
+    interruption. stop_after: stop after this many generations in this call (for tests).
+    Returns the record: a list of {generation, u, x, loss, stats, residuals}."""
+    import cmaes
+
+    k = len(parameters)
+    checkpoint = Path(checkpoint)
+    if resume and checkpoint.is_file():
+        state = pickle.loads(checkpoint.read_bytes())
+        opt, record, gen = state["optimizer"], state["record"], state["generation"]
+        log(f"[identify] resumed at generation {gen} ({len(record)} points) from {checkpoint}")
+    else:
+        u0 = np.full(k, 0.5) if x0 is None else np.array([p.to_unit(v) for p, v in zip(parameters, x0)])
+        opt = cmaes.CMA(mean=np.clip(u0, 0.0, 1.0), sigma=sigma0, bounds=np.tile([0.0, 1.0], (k, 1)), seed=seed,
+                        population_size=popsize)
+        record, gen = [], 0
+    done_now = 0
+    while len(record) + opt.population_size <= budget:
+        if stop_after is not None and done_now >= stop_after:
+            break
+        t = time.perf_counter()
+        us = np.array([opt.ask() for _ in range(opt.population_size)])
+        xs = np.array([[p.to_value(ui) for p, ui in zip(parameters, u)] for u in us])
+        raw = evaluate_points(case, parameters, xs, evaluation, speed_wins, scheme)
+        st = statistics(raw, evaluation, speed_wins)
+        sols = []
+        for u, x, s in zip(us, xs, st):
+            lv, rows = loss(s, targets, evaluation.tracks)
+            record.append(dict(generation=gen, u=u.tolist(), x=x.tolist(), loss=lv, residuals=rows,
+                               stats=None if s is None else {kk: list(vv) for kk, vv in s["stats"].items()},
+                               curves=None if s is None else s["curves"]))
+            sols.append((u, lv if np.isfinite(lv) else 1e12))
+        opt.tell(sols)
+        gen += 1
+        done_now += 1
+        _atomic_write_bytes(checkpoint, pickle.dumps(dict(optimizer=opt, record=record, generation=gen)))
+        best = min(record, key=lambda r: r["loss"])
+        log(f"[identify] generation {gen}: {len(sols)} points in {time.perf_counter() - t:.1f} s; "
+            f"best this generation {min(s[1] for s in sols):.3g}, overall {best['loss']:.3g}")
+    return record
+
+
+def best_point(record):
+    """The record entry with the lowest loss."""
+    return min(record, key=lambda r: r["loss"])
+
+
+# --------------------------------------------------------------------------- jobs
+
+
+def load_parameters(path):
+    """[Parameter] from a parameters file {"parameters": [{path, lower, upper, log?, relative?, why?}, ...]}."""
+    path = Path(path)
+    try:
+        spec = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: invalid JSON ({err})") from err
+    except OSError as err:
+        raise ValueError(f"{path}: cannot read the parameters file ({err.strerror})") from err
+    try:
+        _strict("parameters file", spec, ("parameters", "description", "start"))
+        raw = spec.get("parameters")
+        if not isinstance(raw, list) or not raw:
+            raise ValueError("parameters: expected a non-empty list")
+        out = [params.parameter_from_dict(d, f"parameters[{i}]") for i, d in enumerate(raw)]
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from None
+    dup = sorted({p.path for p in out if sum(q.path == p.path for q in out) > 1})
+    if dup:
+        raise ValueError(f"{path}: repeated parameter paths {dup}")
+    return out
+
+
+DEFAULT_FLUCTUATION = dict(area_m2=1e-3, xi_m=2.8, wavelength_m=20.0)  # where a search that adds it starts
+
+
+def prepare_case(case, parameters):
+    """The case in the form the parameters need: band levels for `spectrum.scales` paths (the case's
+    spectrum converted with track.band_equivalent) and an aero fluctuation (DEFAULT_FLUCTUATION) for
+    `aero_fluctuation.*` paths; then every path is checked against it."""
+    from .loads import AeroFluctuation
+    from .track import BandSpectrum, band_equivalent
+
+    paths = [p.path for p in parameters]
+    if any(p.startswith("spectrum.scales") for p in paths) and not isinstance(case.spectrum, BandSpectrum):
+        case = eqx.tree_at(lambda c: c.spectrum, case, band_equivalent(case.spectrum))
+    if any(p.startswith("aero_fluctuation.") for p in paths) and case.aero_fluctuation is None:
+        case = eqx.tree_at(lambda c: c.aero_fluctuation, case, AeroFluctuation(**DEFAULT_FLUCTUATION),
+                           is_leaf=lambda x: x is None)
+    params.check_paths(case, paths)
+    for p in parameters:
+        v = np.asarray(params.get(case, p.path))
+        if p.relative and np.all(v == 0):
+            raise ValueError(f"parameter {p.path!r}: relative, but the case's values are all 0 (a factor moves nothing)")
+        if not p.relative and not np.all((p.lower <= v) & (v <= p.upper)):
+            raise ValueError(f"parameter {p.path!r}: the starting case's value {v.tolist()} is outside its bounds "
+                             f"({p.lower}, {p.upper})")
+    return case
+
+
+def start_values(case, parameters):
+    """The starting point in SI (factors 1 for relative parameters; the first value of an array)."""
+    return [1.0 if p.relative else float(np.ravel(np.asarray(params.get(case, p.path)))[0]) for p in parameters]
+
+
+def identified_case(case, parameters, x):
+    """The case with the parameters at x applied (relative ones on the case's values), concrete."""
+    out = params.apply_parameters(case, parameters, [jnp.asarray(v) for v in x])
+    return jax.tree.map(lambda a: a, out)
+
+
+def job(case, parameters, targets, evaluation, budget, checkpoint, validation_tracks=128, validation_first_seed=200_000,
+        validation_gaps_mm=(1.0, 1.3, 1.6, 1.9, 2.2, 2.5, 2.9), popsize=12, sigma0=0.25, seed=0, resume=False,
+        log=print):
+    """The identification job: prepare the case, search, and re-evaluate the best point and the start on
+    fresh track seeds. Returns (result dict, the identified Case, the prepared starting Case)."""
+    from . import simulate
+
+    t0 = time.perf_counter()
+    start_case = prepare_case(case, parameters)
+    x0 = start_values(start_case, parameters)
+    run = simulate(eqx.tree_at(lambda c: c.aero_fluctuation, case, None, is_leaf=lambda x: x is None),
+                   save=solve.SaveTimes(jnp.linspace(0.0, case.t_end_s, 2001)))
+    ts, vx = np.asarray(run.ts), np.asarray(run.ys)[:, 1]
+    wins = speed_windows(evaluation, ts, vx)
+    log(f"[identify] {len(parameters)} unknowns, {len(targets)} targets, {evaluation.tracks} search tracks from seed "
+        f"{evaluation.first_seed}, {len(evaluation.gaps_m)} gaps + {len(wins)} speed windows; budget {budget} points")
+    record = search(start_case, parameters, targets, evaluation, budget, checkpoint, x0=x0, sigma0=sigma0,
+                    popsize=popsize, seed=seed, speed_wins=wins, resume=resume, log=log)
+    search_s = time.perf_counter() - t0
+    best = best_point(record)
+    val = Evaluation(tuple(g * 1e-3 for g in validation_gaps_mm), evaluation.reference_gap_m, evaluation.speeds_m_s,
+                     validation_tracks, validation_first_seed, min(evaluation.diagnostic_tracks * 2, validation_tracks),
+                     evaluation.window)
+    log(f"[identify] validating the best point (loss {best['loss']:.3g}) and the start on {validation_tracks} fresh "
+        f"tracks from seed {validation_first_seed}")
+    raw = evaluate_points(start_case, parameters, np.array([best["x"], x0]), val, wins)
+    st = statistics(raw, val, wins)
+    validation = []
+    for name, s in zip(("best", "start"), st):
+        lv, rows = loss(s, targets, val.tracks)
+        validation.append(dict(point=name, loss=lv, residuals=rows,
+                               stats=None if s is None else {k: list(v) for k, v in s["stats"].items()},
+                               curves=None if s is None else s["curves"]))
+    generations = sorted({r["generation"] for r in record})
+    by_gen = [dict(generation=g, best_loss=min(r["loss"] for r in record if r["generation"] == g),
+                   median_loss=float(np.median([r["loss"] for r in record if r["generation"] == g])))
+              for g in generations]
+    result = dict(
+        parameters=[dict(path=p.path, lower=p.lower, upper=p.upper, log=p.log, relative=p.relative) for p in parameters],
+        targets=[dict(statistic=t.statistic, target=t.describe(), weight=t.weight, source=t.source) for t in targets],
+        evaluation=dict(tracks=evaluation.tracks, first_seed=evaluation.first_seed,
+                        gaps_mm=[g * 1e3 for g in evaluation.gaps_m], speeds_m_s=list(evaluation.speeds_m_s),
+                        diagnostic_tracks=evaluation.diagnostic_tracks),
+        validation_evaluation=dict(tracks=val.tracks, first_seed=val.first_seed, gaps_mm=list(validation_gaps_mm),
+                                   diagnostic_tracks=val.diagnostic_tracks),
+        start=dict(x=x0), best=best, validation=validation, generations=by_gen, points=record,
+        evaluations=len(record), search_wall_s=search_s, wall_s=time.perf_counter() - t0,
+        s_per_generation=search_s / max(len(generations), 1))
+    return result, identified_case(start_case, parameters, best["x"]), start_case

@@ -1,0 +1,108 @@
+"""Output records: one JSON writer (atomic, NaN as null) with a provenance block in every file.
+
+`write_json(path, obj, provenance)` writes to a temporary file in the same folder, then renames
+it, so a reader never sees a half-written file. `provenance(...)` says what made the numbers:
+package version, git commit (if the package runs from a checkout), JAX and jaxlib versions,
+devices, date, command line, the case's name and content hash, scheme and seeds.
+"""
+
+from __future__ import annotations
+
+import datetime
+import hashlib
+import json
+import math
+import subprocess
+import sys
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+
+def _clean(obj):
+    """JSON-ready copy: NumPy scalars and arrays to Python, NaN and infinities to None."""
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _clean(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def atomic_write_text(path, text):
+    """Write text to path through a temporary file and a rename."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+    return path
+
+
+def write_json(path, obj, provenance=None):
+    """Write obj as JSON (atomic; NaN -> null); a provenance dict is stored under "provenance"."""
+    data = dict(obj)
+    if provenance is not None:
+        data["provenance"] = provenance
+    return atomic_write_text(path, json.dumps(_clean(data), indent=2, allow_nan=False) + "\n")
+
+
+def case_hash(folder):
+    """SHA-256 (first 16 hex digits) of a case folder's files (case.json and CSVs), in name order."""
+    h = hashlib.sha256()
+    for p in sorted(Path(folder).glob("*")):
+        if p.is_file() and p.suffix in (".json", ".csv"):
+            h.update(p.name.encode())
+            h.update(p.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _git_commit():
+    root = Path(__file__).resolve().parents[1]
+    if not (root / ".git").exists():
+        return None
+    try:
+        out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5)
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=5)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if out.returncode != 0:
+        return None
+    return out.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+
+
+def provenance(case_folder=None, case_name=None, scheme=None, seeds=None, **extra):
+    """The provenance block of an output file (see the module docstring)."""
+    import jax
+    import jaxlib
+
+    try:
+        version = metadata.version("jaxsled")
+    except metadata.PackageNotFoundError:
+        version = None
+    out = dict(package="jaxsled", version=version, git_commit=_git_commit(), jax=jax.__version__,
+               jaxlib=jaxlib.__version__, devices=[str(d) for d in jax.devices()],
+               x64=bool(jax.config.jax_enable_x64),
+               date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+               command=" ".join([Path(sys.argv[0]).name] + sys.argv[1:]), python=sys.version.split()[0])
+    if case_folder is not None:
+        out["case"] = dict(name=case_name or Path(case_folder).name, folder_name=Path(case_folder).name,
+                           sha256_16=case_hash(case_folder))
+    if scheme is not None:
+        out["scheme"] = getattr(scheme, "name", str(scheme))
+    if seeds is not None:
+        s = np.atleast_1d(np.asarray(seeds))
+        out["seeds"] = dict(first=int(s[0]), last=int(s[-1]), count=int(s.size)) if s.size > 8 else s.tolist()
+    out.update(extra)
+    return out

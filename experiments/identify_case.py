@@ -19,14 +19,14 @@ from pathlib import Path
 
 from experiments import _cli
 
-DATA = Path(__file__).resolve().parents[1] / "jaxsled" / "data" / "targets"
+
 VALIDATION_GAPS_MM = (1.0, 1.3, 1.6, 1.9, 2.2, 2.5, 2.9)
 
 
 def main(argv=None):
     p = _cli.parser(__doc__, "out/identify_case")
-    p.add_argument("--targets", type=Path, default=DATA / "dang2022.json", help="targets file (default: the paper's)")
-    p.add_argument("--parameters", type=Path, default=DATA / "dang2022_parameters.json", help="unknowns file")
+    p.add_argument("--targets", type=Path, default=None, help="targets file (default: the paper's)")
+    p.add_argument("--parameters", type=Path, default=None, help="unknowns file")
     p.add_argument("--budget", type=int, default=240, help="points to evaluate (default %(default)s)")
     p.add_argument("--popsize", type=int, default=12, help="CMA-ES population (default %(default)s)")
     p.add_argument("--sigma", type=float, default=0.25, help="initial CMA-ES step in unit coordinates")
@@ -43,6 +43,8 @@ def main(argv=None):
         p.error(f"--validation-tracks {a.validation_tracks}: expected at least 4")
     from jaxsled import identify
 
+    a.targets = a.targets or identify.DEFAULT_TARGETS
+    a.parameters = a.parameters or identify.DEFAULT_PARAMETERS
     try:
         evaluation, targets = identify.load_targets(a.targets)
         parameters = identify.load_parameters(a.parameters)

@@ -60,6 +60,9 @@ STATISTICS = {
 }
 
 
+DATA_DIR = Path(__file__).parent / "data" / "targets"
+DEFAULT_TARGETS = DATA_DIR / "dang2022.json"  # the paper's statistics
+DEFAULT_PARAMETERS = DATA_DIR / "dang2022_parameters.json"  # the paper case's unpublished inputs
 MACH5_WINDOW_SPEED_M_S = 1700.0  # the speed the default Window is centred on (montecarlo.Window)
 
 
@@ -78,6 +81,9 @@ class Evaluation(eqx.Module):
         g = np.asarray(self.gaps_m)
         if g.size < 3 or np.any(np.diff(g) <= 0) or g[0] <= 0:
             raise ValueError(f"evaluation.gaps_mm = {(g * 1e3).tolist()}; expected at least 3 increasing gaps > 0")
+        if g.max() < 1e-4:
+            raise ValueError(f"evaluation.gaps_mm = {(g * 1e3).tolist()}: gaps below 0.1 mm; this looks like metres "
+                             "(the file gives gaps in mm)")
         if g.max() > 0.02:
             raise ValueError(f"evaluation.gaps_mm: {g.max() * 1e3} mm; a gap above 20 mm is implausible "
                              "(the file gives gaps in mm)")
@@ -331,11 +337,14 @@ def statistics(raw, evaluation, speed_wins):
         stats = {}
         stats["rms_ay_g"] = (float(gm[r]), float(gse[r]))
         sp_v = np.r_[np.asarray(evaluation.speeds_m_s), MACH5_WINDOW_SPEED_M_S]
-        sp_r = np.r_[v[G:].mean(axis=1), gm[r]]
-        fit = np.polyfit(sp_v, sp_r, 1)
-        resid = sp_r - np.polyval(fit, sp_v)
-        r2 = 1.0 - np.sum(resid**2) / max(np.sum((sp_r - sp_r.mean()) ** 2), 1e-300)
-        stats["rms_speed_r2"] = (float(np.sign(fit[0]) * r2), None)
+        sp_r = np.r_[v[G:].mean(axis=1) if v.shape[0] > G else [], gm[r]]
+        if sp_v.size >= 3:
+            fit = np.polyfit(sp_v, sp_r, 1)
+            resid = sp_r - np.polyval(fit, sp_v)
+            r2 = 1.0 - np.sum(resid**2) / max(np.sum((sp_r - sp_r.mean()) ** 2), 1e-300)
+            stats["rms_speed_r2"] = (float(np.sign(fit[0]) * r2), None)
+        else:
+            stats["rms_speed_r2"] = (float("nan"), None)
         gmin, gmin_se, gmin_ci = gap_minimum(gaps_mm, v[:G])
         stats["gap_min_mm"] = (gmin, gmin_se)
         d_small, se_small = mean_and_se(v[0] - v[r])
@@ -407,6 +416,7 @@ def search(case, parameters, targets, evaluation, budget, checkpoint, x0=None, s
         if stop_after is not None and done_now >= stop_after:
             break
         t = time.perf_counter()
+        opt.reseed_rng(int(seed) * 1_000_003 + gen)  # deterministic by (seed, generation): resumes bit for bit
         us = np.array([opt.ask() for _ in range(opt.population_size)])
         xs = np.array([[p.to_value(ui) for p, ui in zip(parameters, u)] for u in us])
         raw = evaluate_points(case, parameters, xs, evaluation, speed_wins, scheme)

@@ -45,6 +45,8 @@ def parse(path):
 def _leaf(case, names, path):
     obj = case
     for i, n in enumerate(names):
+        if obj is None:
+            raise ValueError(f"parameter path {path!r}: {'.'.join(names[:i])} is None (not enabled in this case)")
         if not hasattr(obj, n):
             where = ".".join(names[:i]) or "the case"
             options = sorted(k for k in getattr(obj, "__dataclass_fields__", {}) if not k.startswith("_"))

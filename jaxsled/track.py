@@ -150,9 +150,10 @@ class BandSpectrum(eqx.Module):
     def band_rms_m(self, n=20_001):
         """RMS height [m] contributed by each band (the square root of its PSD integral)."""
         out = []
-        for lo, hi in zip(self.edges_m, self.edges_m[1:]):
+        for b, (lo, hi) in enumerate(zip(self.edges_m, self.edges_m[1:])):
             om = np.geomspace(2 * np.pi / hi, 2 * np.pi / lo, n)
-            out.append(float(np.sqrt(np.trapezoid(np.asarray(self.psd(om)), om))))
+            base = fra_psd(om, int(self.family[3:])) if self.family.startswith("fra") else german_psd(om, self.family)
+            out.append(float(np.sqrt(float(np.asarray(self.scales)[b]) * np.trapezoid(base, om))))
         return np.array(out)
 
     def variance_m2(self, n=200_001):
@@ -294,7 +295,7 @@ def synthesize(spectrum, length_m, ds_m, seeds, x0_m=0.0, stream=0):
 
 
 def check_seeds(seeds, name="seeds"):
-    """Track seeds as a 1-D int64 array, each an integer in 0 .. 2**32 - 1, without repeats."""
+    """Track seeds as a 1-D int64 array, each an integer in 0 .. 2**32 - 1 (larger values would alias)."""
     raw = np.atleast_1d(np.asarray(seeds))
     if raw.ndim != 1 or raw.size == 0:
         raise ValueError(f"{name}: shape {raw.shape}; expected a non-empty 1-D list of integers")
@@ -308,9 +309,6 @@ def check_seeds(seeds, name="seeds"):
     if np.any(out < 0) or np.any(out > 2**32 - 1):
         bad = out[(out < 0) | (out > 2**32 - 1)][0]
         raise ValueError(f"{name}: {bad} is outside 0..2**32-1 (seeds are 32-bit; larger values would alias)")
-    vals, counts = np.unique(out, return_counts=True)
-    if np.any(counts > 1):
-        raise ValueError(f"{name}: repeated seeds {vals[counts > 1].tolist()}; expected distinct seeds")
     return out
 
 

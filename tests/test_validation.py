@@ -99,5 +99,5 @@ def test_case_folder_missing_key(tmp_path):
     spec = json.loads((folder / "case.json").read_text())
     del spec["slippers"]["gap_m"]
     (folder / "case.json").write_text(json.dumps(spec))
-    with pytest.raises(ValueError, match=r"missing \['slippers.gap_m'\]"):
+    with pytest.raises(ValueError, match=r"slippers: missing \['gap_m'\]"):
         jaxsled.load_case(folder)

@@ -302,8 +302,8 @@ def check_seeds(seeds, name="seeds"):
     if raw.dtype.kind not in "iu":
         f = raw.astype(float)
         if not np.all(np.isfinite(f) & (f == np.round(f))):
-            bad = raw[~(np.isfinite(f) & (f == np.round(f)))][0]
-            raise ValueError(f"{name}: {bad!r} is not an integer; expected integer seeds in 0..2**32-1")
+            bad = f[~(np.isfinite(f) & (f == np.round(f)))][0]
+            raise ValueError(f"{name}: {bad} is not an integer; expected integer seeds in 0..2**32-1")
         raw = f.astype(np.int64)
     out = raw.astype(np.int64) if raw.dtype.kind == "i" or raw.max() < 2**63 else raw
     if np.any(out < 0) or np.any(out > 2**32 - 1):

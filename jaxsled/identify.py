@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import montecarlo, params, solve
+from . import montecarlo, params, records, solve
 from .loads import G_M_S2
 from .montecarlo import Window
 from .track import synthesize
@@ -178,15 +178,20 @@ def _strict(where, d, allowed):
     _check_keys(where, d, allowed)
 
 
-def load_targets(path):
-    """(Evaluation, [Target]) from a targets file (strict keys; every error names the file and field)."""
-    path = Path(path)
+def _read_json(path, what):
+    """Parsed JSON of a `what` file; ValueError naming the file for invalid JSON or an unreadable file."""
     try:
-        spec = json.loads(path.read_text())
+        return json.loads(Path(path).read_text())
     except json.JSONDecodeError as err:
         raise ValueError(f"{path}: invalid JSON ({err})") from err
     except OSError as err:
-        raise ValueError(f"{path}: cannot read the targets file ({err.strerror})") from err
+        raise ValueError(f"{path}: cannot read the {what} file ({err.strerror})") from err
+
+
+def load_targets(path):
+    """(Evaluation, [Target]) from a targets file (strict keys; every error names the file and field)."""
+    path = Path(path)
+    spec = _read_json(path, "targets")
     try:
         return targets_from_dict(spec)
     except ValueError as err:
@@ -382,13 +387,6 @@ def loss(stats, targets, tracks):
 # --------------------------------------------------------------------------- the search
 
 
-def _atomic_write_bytes(path, data):
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(data)
-    tmp.replace(path)
-
-
 def search(case, parameters, targets, evaluation, budget, checkpoint, x0=None, sigma0=0.25, popsize=None, seed=0,
            speed_wins=None, scheme=None, resume=False, log=print, stop_after=None):
     """CMA-ES over the unit box of `parameters`; each generation one batched `evaluate_points` call.
@@ -431,7 +429,7 @@ def search(case, parameters, targets, evaluation, budget, checkpoint, x0=None, s
         opt.tell(sols)
         gen += 1
         done_now += 1
-        _atomic_write_bytes(checkpoint, pickle.dumps(dict(optimizer=opt, record=record, generation=gen)))
+        records.atomic_write_bytes(checkpoint, pickle.dumps(dict(optimizer=opt, record=record, generation=gen)))
         best = min(record, key=lambda r: r["loss"])
         log(f"[identify] generation {gen}: {len(sols)} points in {time.perf_counter() - t:.1f} s; "
             f"best this generation {min(s[1] for s in sols):.3g}, overall {best['loss']:.3g}")
@@ -449,12 +447,7 @@ def best_point(record):
 def load_parameters(path):
     """[Parameter] from a parameters file {"parameters": [{path, lower, upper, log?, relative?, why?}, ...]}."""
     path = Path(path)
-    try:
-        spec = json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{path}: invalid JSON ({err})") from err
-    except OSError as err:
-        raise ValueError(f"{path}: cannot read the parameters file ({err.strerror})") from err
+    spec = _read_json(path, "parameters")
     try:
         _strict("parameters file", spec, ("parameters", "description", "start"))
         raw = spec.get("parameters")
@@ -503,8 +496,7 @@ def start_values(case, parameters):
 
 def identified_case(case, parameters, x):
     """The case with the parameters at x applied (relative ones on the case's values), concrete."""
-    out = params.apply_parameters(case, parameters, [jnp.asarray(v) for v in x])
-    return jax.tree.map(lambda a: a, out)
+    return params.apply_parameters(case, parameters, [jnp.asarray(v) for v in x])
 
 
 def job(case, parameters, targets, evaluation, budget, checkpoint, validation_tracks=128, validation_first_seed=200_000,

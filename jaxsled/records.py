@@ -40,13 +40,18 @@ def _clean(obj):
     return obj
 
 
-def atomic_write_text(path, text):
-    """Write text to path through a temporary file and a rename."""
+def atomic_write_bytes(path, data):
+    """Write bytes to path through a temporary file in the same folder and a rename."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
+    tmp.write_bytes(data)
     tmp.replace(path)
     return path
+
+
+def atomic_write_text(path, text):
+    """Write text to path through a temporary file and a rename."""
+    return atomic_write_bytes(path, text.encode())
 
 
 def write_json(path, obj, provenance=None):

@@ -69,9 +69,7 @@ def start(a=None, devices="cores"):
         flags = os.environ.get("XLA_FLAGS", "")
         if "xla_cpu_multi_thread_eigen" not in flags:
             os.environ["XLA_FLAGS"] = flags + " --xla_cpu_multi_thread_eigen=false"
-    import jax
-
-    jax.config.update("jax_enable_x64", True)
+    runtime.enable_float64()
     return n
 
 

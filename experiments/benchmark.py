@@ -66,6 +66,7 @@ def _worker(core, task, queue):
     from jaxsled import montecarlo as mc
     from jaxsled import runtime
 
+    runtime.enable_float64()
     case = jaxsled.load_case("dang2022")
     scheme = make_scheme(task["scheme"])
     repeats = task.get("repeats", 1)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from jaxsled import runtime
+from experiments import _cli
 
 TARGET_S_M, TARGET_V_M_S = 6916.0, 1760.0
 
@@ -23,7 +23,7 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--iterations", type=int, default=3)
     a = p.parse_args(argv)
-    runtime.pin(1)
+    _cli.start()
     import numpy as np
 
     import jaxsled

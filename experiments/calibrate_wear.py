@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from jaxsled import runtime
+from experiments import _cli
 
 TARGET_M = 0.9875e-3  # paper, Sec. V.A: wear height at the max sliding displacement (6916 m)
 
@@ -22,7 +22,7 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--dry-run", action="store_true", help="print the calibrated value without writing it")
     a = p.parse_args(argv)
-    runtime.pin(1)
+    _cli.start()
     import jaxsled
     from jaxsled import wear, workflow
     from jaxsled.case import DATA_DIR

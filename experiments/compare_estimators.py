@@ -13,11 +13,10 @@ estimate costing one second would have). Writes estimators.json and estimators.m
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
-from jaxsled import runtime
+from experiments import _cli
 
 
 def main(argv=None):
@@ -29,12 +28,12 @@ def main(argv=None):
     p.add_argument("--h", type=float, default=0.1, help="finite-difference step in u (default 0.1 = 0.2 mm)")
     p.add_argument("--quick", action="store_true", help="short windows and few tracks (a smoke test)")
     a = p.parse_args(argv)
-    if not runtime.backend_started():
-        runtime.pin(1)
+    _cli.start()
     import numpy as np
 
     import jaxsled
-    from jaxsled import design, montecarlo
+    from jaxsled import design, montecarlo, records
+    from jaxsled.case import case_folder
 
     a.out.mkdir(parents=True, exist_ok=True)
     case = jaxsled.load_case("dang2022")
@@ -70,16 +69,16 @@ def main(argv=None):
                              variance_per_cost=float(est.se[0] ** 2 * wall)))
             print(f"[compare_estimators]   {name}: {est.grad[0]:.4g} +- {est.se[0]:.3g} (bias {bias:+.3g}, "
                   f"{bias / comb if comb > 0 else float('inf'):+.1f} SE) in {wall:.2f} s", flush=True)
-    (a.out / "estimators.json").write_text(json.dumps(dict(rows=rows, window=dict(
+    records.write_json(a.out / "estimators.json", dict(rows=rows, window=dict(
         duration_s=window.duration_s, settle_s=window.settle_s, vx_m_s=window.vx_m_s),
-        unit="g per unit u, u = (gap - 1 mm) / 2 mm", quick=a.quick), indent=2) + "\n")
+        unit="g per unit u, u = (gap - 1 mm) / 2 mm", quick=a.quick), records.provenance(case_folder("dang2022"), "dang2022", seeds=seeds, reference_seeds=[int(ref_seeds[0]), int(ref_seeds[-1])]))
     lines = ["| gap [mm] | estimator | tracks | dJ/du [g] | SE | reference | bias [SE] | wall [s] | SE^2 x wall |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['gap_mm']} | {r['estimator']} | {r['tracks']} | {r['grad_g_per_u']:.4g} | {r['se']:.3g} | "
                      f"{r['reference']:.3g} +- {r['reference_se']:.2g} | {r['bias_in_combined_se']:+.1f} | "
                      f"{r['wall_s']:.2f} | {r['variance_per_cost']:.3g} |")
-    (a.out / "estimators.md").write_text("\n".join(lines) + "\n")
+    records.atomic_write_text(a.out / "estimators.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     return rows
 

@@ -17,12 +17,11 @@ of the RMS with and without wear. Writes figures, summary.json and comparison.md
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
 from pathlib import Path
 
-from jaxsled import runtime
+from experiments import _cli
 
 PAPER = {  # computation with friction and wear (Table 2, Sec. V) and the wear results (Sec. V.A)
     "wear_height_at_max_displacement_mm": (0.9875, "within 10 %"),
@@ -64,15 +63,14 @@ def main(argv=None):
     a.ensemble = (0 if a.quick else 8) if a.ensemble is None else a.ensemble
     if a.ensemble == 1 or a.ensemble < 0:
         p.error(f"--ensemble {a.ensemble}: expected 0 (none) or at least 2 seeds")
-    if not runtime.backend_started():
-        runtime.pin(1)
+    _cli.start()
 
     import equinox as eqx
     import numpy as np
 
     import jaxsled
-    from jaxsled import analysis, montecarlo, plots, validate, wear, workflow
-    from jaxsled.case import DATA_DIR, WearProfile
+    from jaxsled import analysis, montecarlo, plots, records, stats, validate, wear, workflow
+    from jaxsled.case import DATA_DIR, WearProfile, case_folder
     from jaxsled.dynamics import TH
     from jaxsled.friction import PVFriction
 
@@ -111,11 +109,11 @@ def main(argv=None):
     win_mu = montecarlo.window_rms_g(eqx.tree_at(lambda c: c.wear, res.case2, WearProfile.none()), window, seeds,
                                      tracks=tracks)
     ratio = win2 / win1
-    m1, se1 = montecarlo.mean_and_se(win1)
-    m2, se2 = montecarlo.mean_and_se(win2)
-    r_mean, r_se = montecarlo.ratio_of_means(win2, win1)
-    decomposition = {"worn_gap_only": montecarlo.ratio_of_means(win_gap, win1),
-                     "mu_pv_only": montecarlo.ratio_of_means(win_mu, win1)}
+    m1, se1 = stats.mean_and_se(win1)
+    m2, se2 = stats.mean_and_se(win2)
+    r_mean, r_se = stats.ratio_of_means(win2, win1)
+    decomposition = {"worn_gap_only": stats.ratio_of_means(win_gap, win1),
+                     "mu_pv_only": stats.ratio_of_means(win_mu, win1)}
     log(f"[friction_wear]   ratio with / without {r_mean:.3f} +- {r_se:.3f}; worn gap alone "
         f"{decomposition['worn_gap_only'][0]:.3f} +- {decomposition['worn_gap_only'][1]:.3f}, mu(PV) alone "
         f"{decomposition['mu_pv_only'][0]:.3f} +- {decomposition['mu_pv_only'][1]:.3f}")
@@ -137,7 +135,7 @@ def main(argv=None):
                 f"(line) {fits[-1][0]:.1f} g without, {fits[-1][1]:.1f} g with; {time.perf_counter() - t_run:.1f} s")
         f = np.array(fits)
         whole = dict(seeds=list(range(a.ensemble)), rms_fit_without_g=f[:, 0].tolist(), rms_fit_with_g=f[:, 1].tolist(),
-                     ratio=montecarlo.ratio_of_means(f[:, 1], f[:, 0]))
+                     ratio=stats.ratio_of_means(f[:, 1], f[:, 0]))
 
     centres1, pitch1, slope1 = analysis.pitch_amplitude_trend(ts1, ys1[:, TH])
     centres2, pitch2, slope2 = analysis.pitch_amplitude_trend(ts2, ys2[:, TH])
@@ -205,8 +203,9 @@ def main(argv=None):
     for name, fig in figs.items():
         fig.savefig(a.out / name, dpi=110)
     summary["wall_s"] = time.perf_counter() - wall0
-    summary = json.loads(json.dumps(summary, default=float).replace("NaN", "null"))
-    (a.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    summary = records.jsonable(summary)  # NaN -> None, as the table below reads it
+    records.write_json(a.out / "summary.json", summary, records.provenance(
+        case_folder("dang2022"), "dang2022", scheme=res.pass1.scheme, track_seed=seed_label))
 
     lines = ["# jaxsled vs Dang et al. (2022): friction and wear", "",
              "| quantity | jaxsled | paper | relative difference | criterion | met |", "|---|---|---|---|---|---|"]
@@ -239,7 +238,7 @@ def main(argv=None):
         lines.append("\n_Quick run (first 1.2 s only): the targets are defined on the whole 9.475 s run._")
     lines.append(f"\nTrack seed {seed_label}; scheme {res.pass1.scheme}; wall time {summary['wall_s']:.1f} s.\n")
     md = "\n".join(lines)
-    (a.out / "comparison.md").write_text(md)
+    records.atomic_write_text(a.out / "comparison.md", md)
     print(md)
     log(f"[friction_wear] wrote {a.out}/ in {summary['wall_s']:.1f} s")
     return summary

@@ -33,6 +33,8 @@ def main(argv=None):
     p.add_argument("--seed", type=int, default=0, help="seed of the search (default %(default)s)")
     p.add_argument("--validation-tracks", type=int, default=128, help="fresh track seeds for the best point")
     p.add_argument("--resume", action="store_true", help="continue the checkpoint in --out")
+    p.add_argument("--assess", action="store_true",
+                   help="no search: the case as it is against the targets on the validation tracks (assess.json)")
     a = p.parse_args(argv)
     _cli.check(p, a)
     if a.popsize < 2 or a.budget < a.popsize:
@@ -51,7 +53,7 @@ def main(argv=None):
     except ValueError as err:
         p.error(str(err))
     checkpoint = a.out / "checkpoint.pkl"
-    if checkpoint.exists() and not a.resume:
+    if checkpoint.exists() and not a.resume and not a.assess:
         p.error(f"--out {a.out}: holds a checkpoint of an earlier search; pass --resume to continue it or "
                 "choose another --out")
     if a.quick:
@@ -62,6 +64,8 @@ def main(argv=None):
     from jaxsled import plots, records
 
     case = jaxsled.load_case(a.case_folder)
+    if a.assess:
+        return assess(a, case, targets, evaluation)
     result, best_case, start_case = identify.job(
         case, parameters, targets, evaluation, a.budget, checkpoint, validation_tracks=a.validation_tracks,
         validation_gaps_mm=VALIDATION_GAPS_MM, popsize=a.popsize, sigma0=a.sigma, seed=a.seed, resume=a.resume,
@@ -76,6 +80,25 @@ def main(argv=None):
     v = result["validation"][0]
     print(f"best loss {result['best']['loss']:.4g} on the search tracks, {v['loss']:.4g} on {a.validation_tracks} "
           f"fresh tracks; {result['evaluations']} points in {result['search_wall_s']:.0f} s; wrote {a.out}")
+
+
+def assess(a, case, targets, evaluation):
+    """--assess: the case's statistics and residuals on the validation tracks, written to assess.json."""
+    from jaxsled import identify, records
+
+    val = identify.validation_evaluation(evaluation, a.validation_tracks, gaps_mm=VALIDATION_GAPS_MM)
+    row = identify.assess(case, targets, val, log=_cli.log_fn(a))
+    records.write_json(a.out / "assess.json", dict(assessment=row, validation_evaluation=dict(
+        tracks=val.tracks, first_seed=val.first_seed, gaps_mm=list(VALIDATION_GAPS_MM),
+        diagnostic_tracks=val.diagnostic_tracks)), records.provenance(a.case_folder, case.name, seeds=val.seeds,
+                                                                     targets_file=a.targets.name))
+    for r in row["residuals"]:
+        se = "" if r["se"] is None else f" +- {r['se']:.3g}"
+        print(f"{r['statistic']:26s} {r['value']:.4g}{se}  target {r['target']}  residual {r['residual']:+.2f}")
+    print("gap curve [g]:", " ".join(f"{g:.2f} mm {m:.1f}" for g, m in zip(row["curves"]["gap_mm"],
+                                                                            row["curves"]["gap_mean_g"])))
+    print(f"loss {row['loss']:.4g} on {val.tracks} tracks from seed {val.first_seed}; wrote {a.out / 'assess.json'}")
+    return row
 
 
 if __name__ == "__main__":

@@ -21,32 +21,12 @@ design against iteration; the estimator against the finite-difference slopes) to
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
-from jaxsled import runtime
+from experiments import _cli
 
 PAPER_OPTIMUM_MM = 1.9  # Dang et al. (2022), Fig. 25: the minimum of seven gaps at Mach 5
-
-
-def bootstrap_minimum(gaps_mm, values, n_boot=2000, seed=0):
-    """Location [mm] of the minimum of the track-mean curve (quadratic through the lowest point and its
-    neighbours) and its 90 % bootstrap interval over tracks (the same resampled tracks at every gap)."""
-    import numpy as np
-
-    def argmin(curve):
-        i = int(np.argmin(curve))
-        if i == 0 or i == len(curve) - 1:
-            return float(gaps_mm[i])
-        x, y = gaps_mm[i - 1:i + 2], curve[i - 1:i + 2]
-        a, b, _ = np.polyfit(x, y, 2)
-        return float(-b / (2 * a)) if a > 0 else float(gaps_mm[i])
-
-    rng = np.random.default_rng(seed)
-    s = values.shape[1]
-    boots = np.array([argmin(values[:, rng.integers(0, s, s)].mean(axis=1)) for _ in range(n_boot)])
-    return argmin(values.mean(axis=1)), (float(np.percentile(boots, 5)), float(np.percentile(boots, 95)))
 
 
 def main(argv=None):
@@ -74,14 +54,14 @@ def main(argv=None):
         p.error(f"--tracks {a.tracks}, --gaps {a.gaps}: expected at least 4 tracks and 3 gaps")
     if not 1.0 <= a.start_mm <= 3.0:
         p.error(f"--start-mm {a.start_mm}: expected a gap inside the design bounds 1.0-3.0 mm")
-    if not runtime.backend_started():
-        runtime.pin(1)
+    _cli.start()
 
     import equinox as eqx
     import numpy as np
 
     import jaxsled
-    from jaxsled import design, montecarlo, plots
+    from jaxsled import design, montecarlo, plots, records, stats
+    from jaxsled.case import case_folder
 
     a.out.mkdir(parents=True, exist_ok=True)
     log = lambda m: print(m, flush=True)  # noqa: E731
@@ -113,14 +93,14 @@ def main(argv=None):
     sweep_wall = time.perf_counter() - t
     for g, m, s in zip(gaps_mm, sweep.mean_g, sweep.se_g):
         log(f"[optimise_gap]   gap {g:.2f} mm: {m:.2f} +- {s:.2f} g")
-    sweep_min, sweep_ci = bootstrap_minimum(gaps_mm, sweep.values_g)
+    sweep_min, _, sweep_ci = stats.curve_minimum(gaps_mm, sweep.values_g)
     sweep_windows = int(sweep.values_g.size)
 
     # 2. the estimator against the sweep's central finite-difference slopes (per unit of u = (gap - 1 mm) / 2 mm)
     gap_space = design.Space.build(("gap_m",))
     du = gap_space.to_unit(gaps_mm[2:] * 1e-3) - gap_space.to_unit(gaps_mm[:-2] * 1e-3)
     fd_per_track = (sweep.values_g[2:] - sweep.values_g[:-2]) / du[:, None]
-    fd_slope, fd_se = montecarlo.mean_and_se(fd_per_track, axis=1)
+    fd_slope, fd_se = stats.mean_and_se(fd_per_track, axis=1)
     log(f"[optimise_gap] validating the {a.estimator} estimator at {n_gaps - 2} interior gaps")
     est_fn = design.ESTIMATORS[a.estimator]
 
@@ -245,7 +225,7 @@ def main(argv=None):
     for name, fig in figs.items():
         fig.savefig(a.out / name, dpi=110)
     result["wall_s"] = time.perf_counter() - wall0
-    (a.out / "optimise.json").write_text(json.dumps(result, indent=2, default=float) + "\n")
+    records.write_json(a.out / "optimise.json", result, records.provenance(case_folder("dang2022"), "dang2022", seeds=seeds))
     log(f"[optimise_gap] sweep minimum {sweep_min:.2f} mm (90 % CI {sweep_ci[0]:.2f}-{sweep_ci[1]:.2f}); "
         + (f"optimiser {optimum:.2f} mm ({'inside' if result['optimum_inside_sweep_ci'] else 'outside'} the CI) "
            if optimum is not None else "")

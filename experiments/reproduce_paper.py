@@ -14,13 +14,12 @@ seeds; --ensemble N adds whole runs on seeds 0..N-1 and reports each target's me
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
 import warnings
 from pathlib import Path
 
-from jaxsled import runtime
+from experiments import _cli
 
 
 def main(argv=None):
@@ -36,13 +35,13 @@ def main(argv=None):
     a.ensemble = (0 if a.quick else 8) if a.ensemble is None else a.ensemble
     if a.ensemble == 1 or a.ensemble < 0:
         p.error(f"--ensemble {a.ensemble}: expected 0 (none) or at least 2 seeds")
-    if not runtime.backend_started():
-        runtime.pin(1)  # a single integration stream runs fastest on one core (see jaxsled.runtime)
+    _cli.start()
 
     import numpy as np
 
     import jaxsled
-    from jaxsled import analysis, plots, solve
+    from jaxsled import analysis, plots, records, solve
+    from jaxsled.case import case_folder
 
     a.out.mkdir(parents=True, exist_ok=True)
     wall0 = time.perf_counter()
@@ -113,12 +112,12 @@ def main(argv=None):
     for name, fig in figs.items():
         fig.savefig(a.out / name, dpi=110)
     summary["wall_s"] = time.perf_counter() - wall0
-    (a.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    records.write_json(a.out / "summary.json", summary, records.provenance(case_folder("dang2022"), "dang2022", scheme=sol.scheme, track_seed=seed_label))
     md = analysis.comparison_markdown({k: (float("nan") if v is None else v) for k, v in summary.items()})
     note = ("\n_Quick run (first 1.2 s only): the targets are defined on the whole 9.475 s run._\n" if a.quick else "")
     diag = (f"\nDiagnostic (not a paper statistic): contact sign ratio over the run above Mach 4 "
             f"{summary['contact_sign_ratio_above_mach4']:.3g}.\n" if summary.get("contact_sign_ratio_above_mach4") else "")
-    (a.out / "comparison.md").write_text(f"# jaxsled vs Dang et al. (2022)\n\n{md}{note}{diag}\n"
+    records.atomic_write_text(a.out / "comparison.md", f"# jaxsled vs Dang et al. (2022)\n\n{md}{note}{diag}\n"
                                          f"Scheme: {sol.scheme}; track seed: {seed_label}; wall time {summary['wall_s']:.1f} s.\n"
                                          f"{ens_md}")
     print(md + ens_md)

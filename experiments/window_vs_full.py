@@ -12,11 +12,10 @@ Writes window_vs_full.json to --out.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
-from jaxsled import runtime
+from experiments import _cli
 
 
 def main(argv=None):
@@ -26,12 +25,12 @@ def main(argv=None):
     p.add_argument("--full-seeds", type=int, default=8)
     p.add_argument("--window-tracks", type=int, default=64)
     a = p.parse_args(argv)
-    if not runtime.backend_started():
-        runtime.pin(1)
+    _cli.start()
     import numpy as np
 
     import jaxsled
-    from jaxsled import analysis, montecarlo
+    from jaxsled import analysis, montecarlo, records, stats
+    from jaxsled.case import case_folder
 
     a.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -44,7 +43,7 @@ def main(argv=None):
             full.append(float(analysis.rms_by_speed(sol.ts, sol.ys, [1700.0], 25.0)[0]))
         case = jaxsled.load_case("dang2022").with_gap(g * 1e-3)
         win = montecarlo.evaluate(case, None, np.arange(1000, 1000 + a.window_tracks))
-        fm, fs = montecarlo.mean_and_se(full)
+        fm, fs = stats.mean_and_se(full)
         diff = (win.mean_g[0] - fm) / np.hypot(win.se_g[0], fs)
         rows.append(dict(gap_mm=g, full_rms_g=full, full_mean_g=fm, full_se_g=fs, window_mean_g=float(win.mean_g[0]),
                          window_se_g=float(win.se_g[0]), difference_in_combined_se=float(diff)))
@@ -52,7 +51,8 @@ def main(argv=None):
               f"windows {win.mean_g[0]:.1f} +- {win.se_g[0]:.1f} g ({a.window_tracks} tracks): {diff:+.1f} SE",
               flush=True)
     out = dict(rows=rows, wall_s=time.perf_counter() - t0)
-    (a.out / "window_vs_full.json").write_text(json.dumps(out, indent=2) + "\n")
+    records.write_json(a.out / "window_vs_full.json", out, records.provenance(case_folder("dang2022"), "dang2022", window_seeds=[1000, 1000 + a.window_tracks - 1],
+                                                                      full_run_seeds=[0, a.full_seeds - 1]))
     return out
 
 

@@ -1,17 +1,16 @@
 """jaxsled: a differentiable JAX simulator of a hypersonic monorail rocket sled on a rough rail.
 
-Importing jaxsled turns on float64 in JAX (penetrations are micrometres at positions of km).
+The physics runs in float64 (penetrations are micrometres at positions of km). Importing jaxsled
+changes no JAX setting: call `jaxsled.enable_float64()` once (or set JAX_ENABLE_X64=1) before
+building a case; building one without it is an error that says so.
 """
 
-import jax
-
-jax.config.update("jax_enable_x64", True)
-
-from .case import Case, Slippers, WearProfile, builtin_cases, load_case  # noqa: E402
-from .contact import ExactContact, SmoothContact  # noqa: E402
-from .friction import ConstantFriction, PVFriction  # noqa: E402
-from .solve import SimulationError, simulate  # noqa: E402
-from .track import TrackProfile, TrackSpectrum  # noqa: E402
+from .case import Case, Slippers, WearProfile, builtin_cases, load_case
+from .contact import ExactContact, SmoothContact
+from .friction import ConstantFriction, PVFriction
+from .runtime import enable_float64
+from .solve import SimulationError, simulate
+from .track import TrackProfile, TrackSpectrum
 
 __all__ = ["Case", "Slippers", "WearProfile", "builtin_cases", "load_case", "ExactContact", "SmoothContact",
-           "ConstantFriction", "PVFriction", "SimulationError", "simulate", "TrackProfile", "TrackSpectrum"]
+           "ConstantFriction", "PVFriction", "enable_float64", "SimulationError", "simulate", "TrackProfile", "TrackSpectrum"]

@@ -15,7 +15,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import validate
+from . import params, validate
+from .runtime import require_float64
 from .contact import ExactContact, SmoothContact
 from .friction import AbstractFriction, ConstantFriction, PVFriction
 from .loads import G_M_S2, AeroFluctuation, Loads, Table
@@ -106,10 +107,16 @@ class Case(eqx.Module):
     aero_fluctuation: AeroFluctuation | None = None
     name: str = eqx.field(static=True, default="case")
 
+    def __check_init__(self):
+        require_float64(f"case {self.name!r}")
+
     def with_gap(self, gap_m):
-        """The same case with every slipper's gap set to gap_m [m] (scalar or one per slipper)."""
-        gap = jnp.broadcast_to(jnp.asarray(gap_m, dtype=jnp.float64), self.slippers.gap_m.shape)
-        return eqx.tree_at(lambda c: c.slippers.gap_m, self, gap)
+        """The same case with every slipper's gap set to gap_m [m] (scalar or one per slipper; traceable).
+
+        Concrete values are checked: finite, > 0 and below 20 mm (a larger one is likely mm)."""
+        if not isinstance(gap_m, jax.core.Tracer):
+            validate.gap_m("with_gap: gap_m", gap_m)
+        return params.apply(self, {"slippers.gap_m": gap_m})
 
 
 CASE_KEYS = {  # key: (required, type) of case.json; nested objects are checked by their own readers
@@ -217,6 +224,7 @@ def load_case(name_or_folder="dang2022", seed=None, track=None):
 
     case.json is read strictly: unknown keys are errors (with a did-you-mean), so are missing
     required keys and strings where numbers belong; every error names the file and the field."""
+    require_float64(f"load_case({str(name_or_folder)!r})")
     folder = case_folder(name_or_folder)
     path = folder / "case.json"
     spec = read_spec(folder)

@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from . import dynamics, montecarlo, solve
+from . import dynamics, montecarlo, solve, stats
 from .loads import G_M_S2
 from .montecarlo import DESIGN_FIELDS, Window
 
@@ -163,9 +163,9 @@ def fd_gradient(case, space, u, seeds, h=0.1, window=Window(), scheme=None, trac
     pts = np.concatenate([u + h * np.eye(k), u - h * np.eye(k)])
     res = montecarlo.evaluate(case, space.designs(pts), seeds, window, scheme, tracks)
     per_track = (res.values_g[:k] - res.values_g[k:]).T / (2 * h)  # (S, k)
-    g, se = montecarlo.mean_and_se(per_track)
+    g, se = stats.mean_and_se(per_track)
     f = res.values_g.mean(axis=0)
-    return Estimate(g, se, *(float(x) for x in montecarlo.mean_and_se(f)), res.values_g.size,
+    return Estimate(g, se, *(float(x) for x in stats.mean_and_se(f)), res.values_g.size,
                     time.perf_counter() - t, "finite_difference")
 
 
@@ -189,9 +189,9 @@ def smoothed_gradient(case, space, u, seeds, sigma=0.2, directions=4, key=0, win
     plus, minus = res.values_g[:directions], res.values_g[directions:]  # (M, S)
     half = (plus - minus) / (2 * sigma)
     per_track = np.linalg.lstsq(eps, half, rcond=None)[0].T  # (S, k)
-    g, se = montecarlo.mean_and_se(per_track)
+    g, se = stats.mean_and_se(per_track)
     f = 0.5 * (plus + minus).mean(axis=0)  # per-track objective, smoothed
-    return Estimate(g, se, *(float(x) for x in montecarlo.mean_and_se(f)), res.values_g.size,
+    return Estimate(g, se, *(float(x) for x in stats.mean_and_se(f)), res.values_g.size,
                     time.perf_counter() - t, "smoothed")
 
 
@@ -249,9 +249,9 @@ def pathwise_gradient(case, space, u, seeds, window=Window(), scheme=None, track
     if np.any(np.asarray(codes) != 0):
         raise solve.SimulationError("pathwise_gradient: a window's solve failed")
     g = np.asarray(g)
-    gm, gse = montecarlo.mean_and_se(g)
+    gm, gse = stats.mean_and_se(g)
     v = np.asarray(vals)
-    return Estimate(gm, gse, *(float(x) for x in montecarlo.mean_and_se(v)), int(v.size),
+    return Estimate(gm, gse, *(float(x) for x in stats.mean_and_se(v)), int(v.size),
                     time.perf_counter() - t, "pathwise" if horizon_s is None else f"truncated({horizon_s * 1e3:g} ms)")
 
 

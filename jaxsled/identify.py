@@ -41,6 +41,7 @@ import numpy as np
 from . import montecarlo, params, records, solve
 from .loads import G_M_S2
 from .montecarlo import Window
+from .stats import curve_minimum, mean_and_se, ratio_of_means
 from .track import synthesize
 
 STATISTICS = {
@@ -305,30 +306,8 @@ def evaluate_points(case, parameters, points, evaluation, speed_wins, scheme=Non
 # --------------------------------------------------------------------------- statistics and loss
 
 
-def _vertex_mm(gaps_mm, curve):
-    """Gap [mm] of the minimum: the vertex of the parabola through the lowest point and its neighbours."""
-    i = int(np.argmin(curve))
-    if i == 0 or i == len(curve) - 1:
-        return float(gaps_mm[i])
-    x, y = gaps_mm[i - 1:i + 2], curve[i - 1:i + 2]
-    a, b, _ = np.polyfit(x, y, 2)
-    return float(np.clip(-b / (2 * a), x[0], x[2])) if a > 0 else float(gaps_mm[i])
-
-
-def gap_minimum(gaps_mm, values_g, n_boot=400, seed=0):
-    """Minimum of the mean RMS curve over gaps, from per-track values (G, S): (gap_mm, se, 90 % interval)."""
-    gaps_mm, v = np.asarray(gaps_mm, dtype=float), np.asarray(values_g, dtype=float)
-    best = _vertex_mm(gaps_mm, v.mean(axis=1))
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, v.shape[1], size=(n_boot, v.shape[1]))
-    boots = np.array([_vertex_mm(gaps_mm, v[:, k].mean(axis=1)) for k in idx])
-    return best, float(boots.std(ddof=1)), (float(np.percentile(boots, 5)), float(np.percentile(boots, 95)))
-
-
 def statistics(raw, evaluation, speed_wins):
     """{statistic: (value, se)} for each point of `raw` (from evaluate_points), plus the curves."""
-    from .montecarlo import mean_and_se, ratio_of_means
-
     G = len(evaluation.gaps_m)
     gaps_mm = np.asarray(evaluation.gaps_m) * 1e3
     r = evaluation.reference_index
@@ -350,7 +329,7 @@ def statistics(raw, evaluation, speed_wins):
             stats["rms_speed_r2"] = (float(np.sign(fit[0]) * r2), None)
         else:
             stats["rms_speed_r2"] = (float("nan"), None)
-        gmin, gmin_se, gmin_ci = gap_minimum(gaps_mm, v[:G])
+        gmin, gmin_se, gmin_ci = curve_minimum(gaps_mm, v[:G], n_boot=400)
         stats["gap_min_mm"] = (gmin, gmin_se)
         d_small, se_small = mean_and_se(v[0] - v[r])
         d_large, se_large = mean_and_se(v[G - 1] - v[r])
@@ -499,39 +478,61 @@ def identified_case(case, parameters, x):
     return params.apply_parameters(case, parameters, [jnp.asarray(v) for v in x])
 
 
+def validation_evaluation(evaluation, tracks=128, first_seed=200_000, gaps_mm=(1.0, 1.3, 1.6, 1.9, 2.2, 2.5, 2.9)):
+    """The evaluation on fresh track seeds and a finer gap grid (twice the diagnostic tracks)."""
+    return Evaluation(tuple(g * 1e-3 for g in gaps_mm), evaluation.reference_gap_m, evaluation.speeds_m_s, int(tracks),
+                      int(first_seed), min(evaluation.diagnostic_tracks * 2, int(tracks)), evaluation.window)
+
+
+def run_speed_windows(case, evaluation):
+    """The evaluation's speed windows, placed on the case's whole run (without its aero fluctuation)."""
+    from . import simulate
+
+    run = simulate(eqx.tree_at(lambda c: c.aero_fluctuation, case, None, is_leaf=lambda x: x is None),
+                   save=solve.SaveTimes(jnp.linspace(0.0, case.t_end_s, 2001)))
+    return speed_windows(evaluation, np.asarray(run.ts), np.asarray(run.ys)[:, 1])
+
+
+def assess_points(case, parameters, points, targets, evaluation, speed_wins):
+    """Statistics, loss and residuals of named parameter points {name: x} (one batched evaluation)."""
+    raw = evaluate_points(case, parameters, np.array(list(points.values())).reshape(len(points), len(parameters)),
+                          evaluation, speed_wins)
+    out = []
+    for name, s in zip(points, statistics(raw, evaluation, speed_wins)):
+        lv, rows = loss(s, targets, evaluation.tracks)
+        out.append(dict(point=name, loss=lv, residuals=rows,
+                        stats=None if s is None else {k: list(v) for k, v in s["stats"].items()},
+                        curves=None if s is None else s["curves"]))
+    return out
+
+
+def assess(case, targets, evaluation, log=print):
+    """A case as it is against targets on the evaluation's seeds: {loss, residuals, stats, curves}."""
+    wins = run_speed_windows(case, evaluation)
+    log(f"[identify] assessing {case.name!r} on {evaluation.tracks} tracks from seed {evaluation.first_seed}, "
+        f"{len(evaluation.gaps_m)} gaps + {len(wins)} speed windows")
+    return assess_points(case, [], {"case": []}, targets, evaluation, wins)[0]
+
+
 def job(case, parameters, targets, evaluation, budget, checkpoint, validation_tracks=128, validation_first_seed=200_000,
         validation_gaps_mm=(1.0, 1.3, 1.6, 1.9, 2.2, 2.5, 2.9), popsize=12, sigma0=0.25, seed=0, resume=False,
         log=print):
     """The identification job: prepare the case, search, and re-evaluate the best point and the start on
     fresh track seeds. Returns (result dict, the identified Case, the prepared starting Case)."""
-    from . import simulate
-
     t0 = time.perf_counter()
     start_case = prepare_case(case, parameters)
     x0 = start_values(start_case, parameters)
-    run = simulate(eqx.tree_at(lambda c: c.aero_fluctuation, case, None, is_leaf=lambda x: x is None),
-                   save=solve.SaveTimes(jnp.linspace(0.0, case.t_end_s, 2001)))
-    ts, vx = np.asarray(run.ts), np.asarray(run.ys)[:, 1]
-    wins = speed_windows(evaluation, ts, vx)
+    wins = run_speed_windows(case, evaluation)
     log(f"[identify] {len(parameters)} unknowns, {len(targets)} targets, {evaluation.tracks} search tracks from seed "
         f"{evaluation.first_seed}, {len(evaluation.gaps_m)} gaps + {len(wins)} speed windows; budget {budget} points")
     record = search(start_case, parameters, targets, evaluation, budget, checkpoint, x0=x0, sigma0=sigma0,
                     popsize=popsize, seed=seed, speed_wins=wins, resume=resume, log=log)
     search_s = time.perf_counter() - t0
     best = best_point(record)
-    val = Evaluation(tuple(g * 1e-3 for g in validation_gaps_mm), evaluation.reference_gap_m, evaluation.speeds_m_s,
-                     validation_tracks, validation_first_seed, min(evaluation.diagnostic_tracks * 2, validation_tracks),
-                     evaluation.window)
+    val = validation_evaluation(evaluation, validation_tracks, validation_first_seed, validation_gaps_mm)
     log(f"[identify] validating the best point (loss {best['loss']:.3g}) and the start on {validation_tracks} fresh "
         f"tracks from seed {validation_first_seed}")
-    raw = evaluate_points(start_case, parameters, np.array([best["x"], x0]), val, wins)
-    st = statistics(raw, val, wins)
-    validation = []
-    for name, s in zip(("best", "start"), st):
-        lv, rows = loss(s, targets, val.tracks)
-        validation.append(dict(point=name, loss=lv, residuals=rows,
-                               stats=None if s is None else {k: list(v) for k, v in s["stats"].items()},
-                               curves=None if s is None else s["curves"]))
+    validation = assess_points(start_case, parameters, {"best": best["x"], "start": x0}, targets, val, wins)
     generations = sorted({r["generation"] for r in record})
     by_gen = [dict(generation=g, best_loss=min(r["loss"] for r in record if r["generation"] == g),
                    median_loss=float(np.median([r["loss"] for r in record if r["generation"] == g])))

@@ -14,7 +14,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import dynamics, solve, validate
+from . import dynamics, params, solve, validate
+from .stats import mean_and_se
 from .loads import G_M_S2
 from .track import synthesize
 
@@ -79,7 +80,7 @@ def check_designs(case, designs):
     for name, val in designs.items():
         if name not in DESIGN_FIELDS:
             raise ValueError(f"designs: unknown field {name!r}; expected one of {DESIGN_FIELDS}")
-        arr = validate.positive(f"designs.{name}", np.asarray(val, dtype=np.float64))
+        arr = (validate.gap_m if name == "gap_m" else validate.positive)(f"designs.{name}", np.asarray(val, dtype=np.float64))
         if arr.ndim not in (1, 2) or (arr.ndim == 2 and arr.shape[1] not in (1, n)):
             raise ValueError(f"designs.{name}: shape {arr.shape}; expected (D,) or (D, {n})")
         if name == "exponent" and np.any(arr < 1.0):
@@ -93,12 +94,7 @@ def check_designs(case, designs):
 
 def apply_design(case, design):
     """The case with slipper fields replaced by one design point {field: scalar or per-slipper} (traceable)."""
-    if not design:
-        return case
-    names = tuple(design)
-    shape = case.slippers.gap_m.shape
-    vals = tuple(jnp.broadcast_to(jnp.asarray(design[k], dtype=jnp.float64), shape) for k in names)
-    return eqx.tree_at(lambda c: tuple(getattr(c.slippers, k) for k in names), case, vals)
+    return params.apply(case, {f"slippers.{k}": v for k, v in design.items()})
 
 
 def window_start(case, window, track):
@@ -213,18 +209,3 @@ def evaluate(case, designs=None, seeds=range(32), window=Window(), scheme=None, 
 def window_rms_g(case, window, seeds, scheme=None, tracks=None):
     """RMS front a_y [g] of each seed's window for the case as it is (NumPy array)."""
     return evaluate(case, None, seeds, window, scheme, tracks).values_g[0]
-
-
-def mean_and_se(values, axis=0):
-    """Mean and standard error of the mean along `axis` (SE NaN, without a warning, for one sample)."""
-    v = np.moveaxis(np.asarray(values, dtype=float), axis, 0)
-    if v.shape[0] < 2:
-        return v.mean(axis=0), np.full(v.shape[1:], np.nan)[()]
-    return v.mean(axis=0), v.std(axis=0, ddof=1) / np.sqrt(v.shape[0])
-
-
-def ratio_of_means(a, b):
-    """mean(a) / mean(b) of paired samples, with its delta-method standard error."""
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    r = float(a.mean() / b.mean())
-    return r, float(np.std(a / b.mean() - r * b / b.mean(), ddof=1) / np.sqrt(a.size))

@@ -20,14 +20,14 @@ from pathlib import Path
 import numpy as np
 
 
-def _clean(obj):
-    """JSON-ready copy: NumPy scalars and arrays to Python, NaN and infinities to None."""
+def jsonable(obj):
+    """JSON-ready copy: NumPy and JAX scalars and arrays to Python, NaN and infinities to None."""
     if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
+        return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
+        return [jsonable(v) for v in obj]
     if isinstance(obj, np.ndarray):
-        return _clean(obj.tolist())
+        return jsonable(obj.tolist())
     if isinstance(obj, (np.floating, float)):
         v = float(obj)
         return v if math.isfinite(v) else None
@@ -37,6 +37,8 @@ def _clean(obj):
         return bool(obj)
     if isinstance(obj, Path):
         return str(obj)
+    if hasattr(obj, "__array__") and not isinstance(obj, (str, bytes)):
+        return jsonable(np.asarray(obj))
     return obj
 
 
@@ -59,7 +61,7 @@ def write_json(path, obj, provenance=None):
     data = dict(obj)
     if provenance is not None:
         data["provenance"] = provenance
-    return atomic_write_text(path, json.dumps(_clean(data), indent=2, allow_nan=False) + "\n")
+    return atomic_write_text(path, json.dumps(jsonable(data), indent=2, allow_nan=False) + "\n")
 
 
 def case_hash(folder):

@@ -22,6 +22,22 @@ def backend_started():
         return False
 
 
+def enable_float64():
+    """Turn on float64 in JAX for this process (jax_enable_x64), as jaxsled's physics needs."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+
+
+def require_float64(what="a jaxsled case"):
+    """Raise unless JAX computes in float64: building `what` in float32 would lose the micrometre contacts."""
+    import jax
+
+    if not jax.config.jax_enable_x64:
+        raise RuntimeError(f"{what} needs float64 in JAX: call jaxsled.enable_float64() (or set JAX_ENABLE_X64=1) "
+                           "before building it; importing jaxsled changes no JAX setting")
+
+
 def cores_allowed():
     """Number of cores this process may run on (os.sched_getaffinity where the platform has it)."""
     if hasattr(os, "sched_getaffinity"):

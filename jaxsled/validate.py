@@ -47,6 +47,15 @@ def positive(name, values, allow_zero=False):
     return arr
 
 
+def gap_m(name, values):
+    """Finite gaps [m] > 0 and below 20 mm (a larger one is likely millimetres given as metres)."""
+    arr = positive(name, values)
+    if arr.size and arr.max() > 0.02:
+        raise ValueError(f"{name}: {arr.max()} m; a slipper-rail gap above 20 mm is implausible: this looks like "
+                         "millimetres (gaps are in metres, e.g. 1.9e-3)")
+    return arr
+
+
 def read_csv_columns(path, columns):
     """{column: 1-D float array} from a CSV file with a header row; a missing column is an error."""
     path = Path(path)

@@ -1,9 +1,10 @@
-"""Shared fixtures: float64 (imported with jaxsled), one core for XLA, and small hand-built cases."""
+"""Shared fixtures: float64, one core for XLA, and small hand-built cases."""
 
 from jaxsled import runtime
 
 if not runtime.backend_started():
     runtime.pin(1)
+runtime.enable_float64()
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402

@@ -240,6 +240,14 @@ def test_identify_case_quick(tmp_path):
     assert isinstance(case.spectrum, BandSpectrum) and case.aero_fluctuation is not None
     with pytest.raises(SystemExit):  # the checkpoint is there: a second run must say --resume
         identify_case.main(["--quick", "--out", str(tmp_path)])
+    # --assess: the identified case folder as it is, against the same targets, no search
+    identify_case.main(["--quick", "--assess", "--case", str(tmp_path / "case"), "--out", str(tmp_path / "assess")])
+    got = json.loads((tmp_path / "assess" / "assess.json").read_text())
+    rows = got["assessment"]["residuals"]
+    assert [r["statistic"] for r in rows] == [t["statistic"] for t in out["targets"]]
+    assert got["validation_evaluation"]["tracks"] == 4 and len(got["assessment"]["curves"]["gap_mean_g"]) == 7
+    assert got["provenance"]["case"]["folder_name"] == "case" and np.isfinite(got["assessment"]["loss"])
+    assert not (tmp_path / "assess" / "checkpoint.pkl").exists()
 
 
 @pytest.mark.parametrize("seeds, message", [([1.7], "1.7 is not an integer"), ([-1], "-1 is outside 0..2\\*\\*32-1"),

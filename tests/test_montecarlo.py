@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import jaxsled
-from jaxsled import dynamics, montecarlo, solve
+from jaxsled import dynamics, montecarlo, solve, stats
 from jaxsled.loads import G_M_S2
 
 SHORT = montecarlo.Window(duration_s=0.004, settle_s=0.001)  # a few ms: trajectories comparable
@@ -81,7 +81,7 @@ def test_evaluate_over_spectra_is_stratified(paper_case):
 
 def test_ratio_of_means_and_its_standard_error():
     b = np.array([60.0, 70.0, 80.0, 90.0])
-    assert montecarlo.ratio_of_means(2.0 * b, b) == (pytest.approx(2.0), pytest.approx(0.0, abs=1e-12))
+    assert stats.ratio_of_means(2.0 * b, b) == (pytest.approx(2.0), pytest.approx(0.0, abs=1e-12))
     a = b + np.array([1.0, -1.0, 2.0, -2.0])  # ratio 1; delta-method SE = SE of (a - b) / mean(b)
-    r, se = montecarlo.ratio_of_means(a, b)
+    r, se = stats.ratio_of_means(a, b)
     assert r == pytest.approx(1.0) and se == pytest.approx(np.std(a - b, ddof=1) / 2 / b.mean())

@@ -101,3 +101,37 @@ def test_case_folder_missing_key(tmp_path):
     (folder / "case.json").write_text(json.dumps(spec))
     with pytest.raises(ValueError, match=r"slippers: missing \['gap_m'\]"):
         jaxsled.load_case(folder)
+
+
+def test_import_changes_no_jax_setting_and_float32_is_refused():
+    """In a fresh process: importing jaxsled leaves jax_enable_x64 off, and building a case then
+    raises the error that names enable_float64 (before any array is made)."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import jax, jaxsled\n"
+            "assert not jax.config.jax_enable_x64, 'import turned on float64'\n"
+            "try:\n    jaxsled.load_case('dang2022')\n"
+            "except RuntimeError as err:\n    print('REFUSED', err)\n"
+            "jaxsled.enable_float64()\nprint('DTYPE', jaxsled.load_case('dang2022').slippers.gap_m.dtype)\n")
+    env = {k: v for k, v in os.environ.items() if k != "JAX_ENABLE_X64"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "REFUSED load_case('dang2022') needs float64" in out.stdout and "enable_float64()" in out.stdout
+    assert "DTYPE float64" in out.stdout
+
+
+@pytest.mark.parametrize("gap, message", [(float("nan"), "not finite"), (-1e-3, "expected > 0"),
+                                          (1.9, "looks like millimetres")])
+def test_with_gap_checks_concrete_values(gap, message):
+    case = make_case()
+    with pytest.raises(ValueError, match=message):
+        case.with_gap(gap)
+
+
+def test_designs_gap_in_millimetres_is_refused():
+    from jaxsled import montecarlo
+
+    with pytest.raises(ValueError, match=r"designs.gap_m: 2.0 m.*looks like millimetres"):
+        montecarlo.check_designs(make_case(), {"gap_m": [1.0, 2.0]})

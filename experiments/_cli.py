@@ -15,7 +15,7 @@ from pathlib import Path
 SCHEMES = ("symplectic_euler", "rk4")
 
 
-def parser(doc, out_default, case=True, seed=None, tracks=None, scheme=False, quick=True):
+def parser(doc, out_default, case=True, seed=None, tracks=None, scheme=False, quick=True, quiet=True):
     """An ArgumentParser with the shared flags: --out, --case, --seed, --tracks, --scheme, --quick, --quiet."""
     p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, default=Path(out_default), help="output folder (default %(default)s)")
@@ -29,7 +29,8 @@ def parser(doc, out_default, case=True, seed=None, tracks=None, scheme=False, qu
         p.add_argument("--scheme", default=None, choices=SCHEMES, help="solver scheme (default: the package's)")
     if quick:
         p.add_argument("--quick", action="store_true", help="a small smoke-test run")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    if quiet:
+        p.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
 
 

@@ -1,4 +1,4 @@
-"""Write the reconstructed tables of the built-in Dang et al. (2022) case into jaxsled/data/dang2022.
+"""Write the reconstructed tables of the release Dang et al. (2022) case into jaxsled/data/dang2022_release.
 
 The paper only draws the thrust (Fig. 6), mass and inertia (Fig. 3) and aero loads (Fig. 8); this
 script generates the package's tables from the few numbers that define the reconstruction, so the
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-OUT = Path(__file__).resolve().parents[1] / "jaxsled" / "data" / "dang2022"
+OUT = Path(__file__).resolve().parents[1] / "jaxsled" / "data" / "dang2022_release"
 
 T1_S, T2_S, T_TOTAL_S = 2.379, 6.166, 9.475  # paper, Section III.A.2
 MASS0_KG, PROPELLANT_FRACTION = 894.0, 0.428  # paper, Section III.A.1

@@ -1,4 +1,4 @@
-"""Calibrate the built-in case's thrust levels so the full model (mu = 0.2, no wear) reaches the paper's
+"""Calibrate the release case's (dang2022_release) thrust levels so the full model (mu = 0.2, no wear) reaches the paper's
 max displacement 6916 m and max velocity 1760 m/s at t_total = 9.475 s (Table 2).
 
 Knobs: alpha scales the two equivalent-thrust levels before t2 (first and second stage pushing),
@@ -31,11 +31,11 @@ def main(argv=None):
 
     spec_path = bpc.OUT / "case.json"
     base = json.loads(spec_path.read_text())["thrust_levels_N"]
-    case0 = jaxsled.load_case()
+    case0 = jaxsled.load_case(bpc.OUT)
 
     def run(levels):
         bpc.write(levels)
-        case = jaxsled.load_case(track=case0.track)
+        case = jaxsled.load_case(bpc.OUT, track=case0.track)
         sol = jaxsled.simulate(case)
         ys = np.asarray(sol.ys)
         return np.array([ys[:, 0].max(), ys[:, 1].max()])

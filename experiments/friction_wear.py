@@ -16,7 +16,6 @@ of the RMS with and without wear. Writes figures, summary.json and comparison.md
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 from pathlib import Path
@@ -49,8 +48,7 @@ def _met(key, ours, paper):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", type=Path, default=Path("out/friction_wear"), help="output folder (default %(default)s)")
+    p = _cli.parser(__doc__, "out/friction_wear", quick=False, quiet=False)
     p.add_argument("--seed", type=int, default=None, help="track seed of the whole runs (default: the case file's)")
     p.add_argument("--quick", action="store_true", help="first 1.2 s only and 4 window tracks: a smoke test")
     p.add_argument("--tracks", type=int, default=64, help="window seeds for the ensemble ratio (default %(default)s)")
@@ -58,6 +56,7 @@ def main(argv=None):
                    help="two-pass runs on track seeds 0..N-1 for the whole-run ratio (default 8; 0 with --quick)")
     p.add_argument("--mu-samples", type=Path, default=None, help="CSV (pv_MPa_m_s, mu) of friction samples to fit")
     a = p.parse_args(argv)
+    _cli.check(p, a)
     if a.tracks < 2:
         p.error(f"--tracks {a.tracks}: expected at least 2 (a standard error needs two samples)")
     a.ensemble = (0 if a.quick else 8) if a.ensemble is None else a.ensemble
@@ -70,15 +69,14 @@ def main(argv=None):
 
     import jaxsled
     from jaxsled import analysis, montecarlo, plots, records, stats, validate, wear, workflow
-    from jaxsled.case import DATA_DIR, WearProfile, case_folder
+    from jaxsled.case import DATA_DIR, WearProfile
     from jaxsled.dynamics import TH
     from jaxsled.friction import PVFriction
 
-    a.out.mkdir(parents=True, exist_ok=True)
     wall0 = time.perf_counter()
     log = lambda msg: print(msg, flush=True)  # noqa: E731
     seed_label = "of the case file" if a.seed is None else a.seed
-    case = jaxsled.load_case("dang2022", seed=a.seed)
+    case = jaxsled.load_case(a.case_folder, seed=a.seed)
     surrogate = wear.load_surrogate(DATA_DIR / "dang2022" / "wear.json")
     samples = None
     if a.mu_samples is not None:
@@ -124,7 +122,7 @@ def main(argv=None):
         fits = []
         for seed in range(a.ensemble):
             t_run = time.perf_counter()
-            c = jaxsled.load_case("dang2022", seed=seed)
+            c = jaxsled.load_case(a.case_folder, seed=seed)
             if np.array_equal(c.track.heights_m, case.track.heights_m):  # the main run's rail: reuse it
                 fits.append([s1["rms_ay_front_g_at_1700_linear_fit"], s2["rms_ay_front_g_at_1700_linear_fit"]])
             else:
@@ -205,7 +203,7 @@ def main(argv=None):
     summary["wall_s"] = time.perf_counter() - wall0
     summary = records.jsonable(summary)  # NaN -> None, as the table below reads it
     records.write_json(a.out / "summary.json", summary, records.provenance(
-        case_folder("dang2022"), "dang2022", scheme=res.pass1.scheme, track_seed=seed_label))
+        a.case_folder, case.name, scheme=res.pass1.scheme, track_seed=seed_label))
 
     lines = ["# jaxsled vs Dang et al. (2022): friction and wear", "",
              "| quantity | jaxsled | paper | relative difference | criterion | met |", "|---|---|---|---|---|---|"]

@@ -20,9 +20,7 @@ design against iteration; the estimator against the finite-difference slopes) to
 
 from __future__ import annotations
 
-import argparse
 import time
-from pathlib import Path
 
 from experiments import _cli
 
@@ -30,8 +28,7 @@ PAPER_OPTIMUM_MM = 1.9  # Dang et al. (2022), Fig. 25: the minimum of seven gaps
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", type=Path, default=Path("out/optimise_gap"), help="output folder (default %(default)s)")
+    p = _cli.parser(__doc__, "out/optimise_gap", quick=False, quiet=False)
     p.add_argument("--tracks", type=int, default=64, help="track seeds in the sweep (default %(default)s)")
     p.add_argument("--gaps", type=int, default=9, help="sweep gaps over 1.0-3.0 mm (default %(default)s)")
     p.add_argument("--quick", action="store_true", help="a smoke test under a minute: 5 gaps, 4 tracks, short windows")
@@ -50,6 +47,7 @@ def main(argv=None):
                    help="also evaluate N uniform random designs on the optimiser's tracks and compare the best "
                         "with the optimiser's result (for several --params)")
     a = p.parse_args(argv)
+    _cli.check(p, a)
     if a.tracks < 4 or a.gaps < 3:
         p.error(f"--tracks {a.tracks}, --gaps {a.gaps}: expected at least 4 tracks and 3 gaps")
     if not 1.0 <= a.start_mm <= 3.0:
@@ -61,12 +59,10 @@ def main(argv=None):
 
     import jaxsled
     from jaxsled import design, montecarlo, plots, records, stats
-    from jaxsled.case import case_folder
 
-    a.out.mkdir(parents=True, exist_ok=True)
     log = lambda m: print(m, flush=True)  # noqa: E731
     wall0 = time.perf_counter()
-    case = jaxsled.load_case("dang2022")
+    case = jaxsled.load_case(a.case_folder)
     worn_at = None
     window = montecarlo.Window(duration_s=0.03, settle_s=0.01) if a.quick else montecarlo.Window()
     if a.after_wear:
@@ -225,7 +221,7 @@ def main(argv=None):
     for name, fig in figs.items():
         fig.savefig(a.out / name, dpi=110)
     result["wall_s"] = time.perf_counter() - wall0
-    records.write_json(a.out / "optimise.json", result, records.provenance(case_folder("dang2022"), "dang2022", seeds=seeds))
+    records.write_json(a.out / "optimise.json", result, records.provenance(a.case_folder, case.name, seeds=seeds))
     log(f"[optimise_gap] sweep minimum {sweep_min:.2f} mm (90 % CI {sweep_ci[0]:.2f}-{sweep_ci[1]:.2f}); "
         + (f"optimiser {optimum:.2f} mm ({'inside' if result['optimum_inside_sweep_ci'] else 'outside'} the CI) "
            if optimum is not None else "")

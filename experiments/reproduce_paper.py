@@ -13,18 +13,15 @@ seeds; --ensemble N adds whole runs on seeds 0..N-1 and reports each target's me
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 import warnings
-from pathlib import Path
 
 from experiments import _cli
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", type=Path, default=Path("out/reproduce_paper"), help="output folder (default %(default)s)")
+    p = _cli.parser(__doc__, "out/reproduce_paper", quick=False, quiet=False)
     p.add_argument("--seed", type=int, default=None, help="track seed (default: the case file's)")
     p.add_argument("--quick", action="store_true", help="first 1.2 s only: a smoke test in well under a minute")
     p.add_argument("--ensemble", type=int, default=None, metavar="N",
@@ -32,6 +29,7 @@ def main(argv=None):
                         "(default 8; 0 with --quick)")
     p.add_argument("--scheme", default=None, help="solver scheme name: rk4, symplectic_euler (default: the package default)")
     a = p.parse_args(argv)
+    _cli.check(p, a)
     a.ensemble = (0 if a.quick else 8) if a.ensemble is None else a.ensemble
     if a.ensemble == 1 or a.ensemble < 0:
         p.error(f"--ensemble {a.ensemble}: expected 0 (none) or at least 2 seeds")
@@ -41,13 +39,11 @@ def main(argv=None):
 
     import jaxsled
     from jaxsled import analysis, plots, records, solve
-    from jaxsled.case import case_folder
 
-    a.out.mkdir(parents=True, exist_ok=True)
     wall0 = time.perf_counter()
     seed_label = "of the case file" if a.seed is None else a.seed
-    print(f"[reproduce_paper] loading the built-in case 'dang2022' (track seed {seed_label})", flush=True)
-    case = jaxsled.load_case("dang2022", seed=a.seed)
+    print(f"[reproduce_paper] loading the case {a.case!r} (track seed {seed_label})", flush=True)
+    case = jaxsled.load_case(a.case_folder, seed=a.seed)
     t1 = 1.2 if a.quick else case.t_end_s
     scheme = {None: None, "rk4": solve.rk4(), "symplectic_euler": solve.symplectic_euler()}[a.scheme]
     print(f"[reproduce_paper] integrating 0 -> {t1} s (compiles first)", flush=True)
@@ -76,7 +72,7 @@ def main(argv=None):
         runs, rms_runs = [], []
         for s in seeds:
             t_run = time.perf_counter()
-            c = jaxsled.load_case("dang2022", seed=s)
+            c = jaxsled.load_case(a.case_folder, seed=s)
             if np.array_equal(c.track.heights_m, case.track.heights_m):  # the main run's rail: reuse it
                 runs.append(summary_run)
                 rms_runs.append(rms_g)
@@ -112,7 +108,7 @@ def main(argv=None):
     for name, fig in figs.items():
         fig.savefig(a.out / name, dpi=110)
     summary["wall_s"] = time.perf_counter() - wall0
-    records.write_json(a.out / "summary.json", summary, records.provenance(case_folder("dang2022"), "dang2022", scheme=sol.scheme, track_seed=seed_label))
+    records.write_json(a.out / "summary.json", summary, records.provenance(a.case_folder, case.name, scheme=sol.scheme, track_seed=seed_label))
     md = analysis.comparison_markdown({k: (float("nan") if v is None else v) for k, v in summary.items()})
     note = ("\n_Quick run (first 1.2 s only): the targets are defined on the whole 9.475 s run._\n" if a.quick else "")
     diag = (f"\nDiagnostic (not a paper statistic): contact sign ratio over the run above Mach 4 "

@@ -32,3 +32,9 @@ def make_case(gap_m=1.9e-3, K=2e10, e=1.5, c=5e4, dmax_m=1e-5, mu=0.0, thrust_N=
 @pytest.fixture(scope="session")
 def paper_case():
     return jaxsled.load_case("dang2022")
+
+
+@pytest.fixture(scope="session")
+def release_case():
+    """The release-0.1.0 reconstruction (light damping: contacts in every short window)."""
+    return jaxsled.load_case("dang2022_release")

@@ -43,11 +43,11 @@ def test_smoothed_estimator_agrees_with_pathwise_on_a_smooth_case(paper_case):
     assert np.all(np.abs(sm.grad - path.grad) <= 3 * sm.se + 1e-3 * np.abs(path.grad).max())
 
 
-def test_truncated_equals_pathwise_when_horizon_covers_window(paper_case):
+def test_truncated_equals_pathwise_when_horizon_covers_window(release_case):
     sp = design.Space.build(("damping",))
     u = sp.to_unit([2e4])
-    full = design.pathwise_gradient(paper_case, sp, u, [11], window=SHORT)
-    trunc = design.truncated_gradient(paper_case, sp, u, [11], horizon_s=0.004, window=SHORT)
+    full = design.pathwise_gradient(release_case, sp, u, [11], window=SHORT)
+    trunc = design.truncated_gradient(release_case, sp, u, [11], horizon_s=0.004, window=SHORT)
     # one segment spans the scored window; only the settling part's sensitivity is cut. The solve
     # restarts at the end of settling (its step times, hence rounding, differ from one
     # unbroken solve and chaos amplifies that), so the values agree to about 1e-4, not to 1e-12

@@ -33,9 +33,9 @@ def test_paths_apply_and_get(paper_case):
     ("slippers.gap_m[x]", "optionally followed by an index"),
     ("aero_fluctuation.area_m2", "not enabled in this case"),
 ])
-def test_bad_paths(paper_case, path, message):
+def test_bad_paths(release_case, path, message):
     with pytest.raises(ValueError, match=message.replace("(", r"\(").replace("[", r"\[")):
-        params.check_paths(paper_case, [path])
+        params.check_paths(release_case, [path])
 
 
 def test_parameter_bounds():
@@ -87,10 +87,10 @@ def test_aero_fluctuation_variance_matches_its_spectrum():
     assert f == pytest.approx(0.5 * 1.225 * 1700.0**2 * 0.01 * float(one.aero_n.height(123.4)), rel=1e-12)
 
 
-def test_aero_fluctuation_of_zero_area_changes_no_bit(paper_case):
+def test_aero_fluctuation_of_zero_area_changes_no_bit(release_case):
     w = montecarlo.Window(duration_s=0.01, settle_s=0.002)
-    off = montecarlo.window_rms_g(paper_case, w, [3, 4])
-    on_case = eqx.tree_at(lambda c: c.aero_fluctuation, paper_case, AeroFluctuation(0.0, 2.8, 20.0),
+    off = montecarlo.window_rms_g(release_case, w, [3, 4])
+    on_case = eqx.tree_at(lambda c: c.aero_fluctuation, release_case, AeroFluctuation(0.0, 2.8, 20.0),
                           is_leaf=lambda x: x is None)
     zero = montecarlo.window_rms_g(on_case, w, [3, 4])
     assert np.array_equal(off, zero)
@@ -98,8 +98,8 @@ def test_aero_fluctuation_of_zero_area_changes_no_bit(paper_case):
     assert not np.allclose(montecarlo.window_rms_g(strong, w, [3, 4]), off)
 
 
-def test_fluctuating_case_needs_its_process(paper_case):
-    c = eqx.tree_at(lambda c: c.aero_fluctuation, paper_case, AeroFluctuation(0.01, 2.8, 20.0),
+def test_fluctuating_case_needs_its_process(release_case):
+    c = eqx.tree_at(lambda c: c.aero_fluctuation, release_case, AeroFluctuation(0.01, 2.8, 20.0),
                     is_leaf=lambda x: x is None)
     with pytest.raises(ValueError, match="no aero process"):
         jaxsled.simulate(c, 0.0, 0.001)
@@ -186,8 +186,8 @@ TWIN_PARAMS = [params.Parameter("loads.aero_table.ys[:, 2]", 0.3, 10.0, log=True
 
 
 @pytest.fixture(scope="module")
-def twin(paper_case):
-    case = identify.prepare_case(paper_case, TWIN_PARAMS)
+def twin(release_case):
+    case = identify.prepare_case(release_case, TWIN_PARAMS)
     truth = [3.0, 8e10]
     raw = identify.evaluate_points(case, TWIN_PARAMS, np.array([truth]), TWIN_EVAL, [])
     stats = identify.statistics(raw, TWIN_EVAL, [])[0]["stats"]

@@ -16,12 +16,13 @@ Runs whose projected cost exceeds --budget-s are skipped and recorded as such.
 from __future__ import annotations
 
 import argparse
-import json
 import multiprocessing as mp
 import os
 import platform
 import time
 from pathlib import Path
+
+from experiments import _cli
 
 SCHEMES = ("rk4", "symplectic_euler", "tsit5", "kvaerno3", "kvaerno5")
 BATCHES = (1, 32, 128)
@@ -171,6 +172,11 @@ def main(argv=None):
     n_cores = len(os.sched_getaffinity(0))
     from jaxsled.montecarlo import Window
 
+    from jaxsled import records
+    from jaxsled.case import case_folder
+
+    _cli.start(devices=None)  # float64 here; each worker process sets its own threads and device
+    prov = records.provenance(case_folder("dang2022"), "dang2022")
     w = Window()
     record = dict(machine=dict(platform=platform.platform(), processor=platform.processor(), cores=n_cores,
                                threads="one process per core, each pinned with sched_setaffinity; "
@@ -221,7 +227,7 @@ def main(argv=None):
             print(f"[benchmark]   {entry['full_run']['wall_s']:.2f} s, {entry['full_run']['us_per_step']:.2f} us/step",
                   flush=True)
         record["schemes"][name] = entry
-        (a.out / "benchmark.json").write_text(json.dumps(record, indent=2) + "\n")
+        records.write_json(a.out / "benchmark.json", record, prov)
     print("[benchmark] Monte-Carlo evaluator: 9 gaps x 32 tracks (designs x tracks in one vmap per core)", flush=True)
     seeds = list(range(32))
     parts = [seeds[k::n_cores] for k in range(n_cores)]
@@ -231,13 +237,13 @@ def main(argv=None):
     record["montecarlo"] = dict(designs=9, tracks=32, processes=len(parts), steady_s=steady,
                                 windows_per_s=9 * 32 / steady, compile_plus_first_s=max(r["first_call_s"] for r in res))
     print(f"[benchmark]   {record['montecarlo']['windows_per_s']:.1f} windows/s", flush=True)
-    (a.out / "benchmark.json").write_text(json.dumps(record, indent=2) + "\n")
+    records.write_json(a.out / "benchmark.json", record, prov)
     if not a.no_wear:
         print("[benchmark] wear surrogate and two-pass workflow (default scheme)", flush=True)
         record["wear"] = run_parallel([dict(kind="wear", scheme="symplectic_euler", repeats=a.repeats)])[0]
         print(f"[benchmark]   {record['wear']['surrogate_s_per_speed_point'] * 1e3:.3f} ms per speed point; "
               f"two-pass / forward = {record['wear']['two_pass_over_forward']:.2f}", flush=True)
-        (a.out / "benchmark.json").write_text(json.dumps(record, indent=2) + "\n")
+        records.write_json(a.out / "benchmark.json", record, prov)
     print(f"[benchmark] wrote {a.out / 'benchmark.json'}", flush=True)
 
 

@@ -34,6 +34,20 @@ class Window(eqx.Module):
     settle_s: float = 0.02
     margin_m: float = 20.0
 
+    def __check_init__(self):
+        vals = (self.t_s, self.vx_m_s, self.duration_s, self.settle_s, self.margin_m)
+        if any(isinstance(v, jax.core.Tracer) or np.ndim(v) for v in vals):
+            return  # batched or traced windows are built from checked ones
+        t, v, d, st, m = (float(x) for x in vals)
+        for name, x in zip(("t_s", "vx_m_s", "duration_s", "settle_s", "margin_m"), (t, v, d, st, m)):
+            if not np.isfinite(x):
+                raise ValueError(f"Window.{name} = {x}; expected a finite number")
+        if t < 0 or v <= 0 or m <= 0:
+            raise ValueError(f"Window: t_s = {t} s, vx_m_s = {v} m/s, margin_m = {m} m; expected t_s >= 0, a speed > 0 "
+                             "and a margin > 0 (the rail segment starts margin_m behind the sled)")
+        if not 0 <= st < d:
+            raise ValueError(f"Window: settle_s = {st} s, duration_s = {d} s; expected 0 <= settle_s < duration_s")
+
     @classmethod
     def centred(cls, ts, vx, centre_m_s=1700.0, duration_s=0.2, settle_s=0.02, margin_m=20.0):
         """The window whose scored part is centred in time on the moment a run's speed vx(ts) [m/s] passes centre_m_s."""
@@ -97,6 +111,9 @@ def apply_design(case, design):
     return params.apply(case, {f"slippers.{k}": v for k, v in design.items()})
 
 
+OFF_SEGMENT = 255  # result code of a window whose sled ran past the end of its rail segment
+
+
 def window_start(case, window, track):
     """The case on one track segment, its initial state (at rest on the rail at x = 0, speed vx_m_s) and t0 [s]."""
     c = eqx.tree_at(lambda c: c.track, case, track)
@@ -104,13 +121,16 @@ def window_start(case, window, track):
 
 
 def window_rms(case, window, track, scheme, max_steps):
-    """Traceable RMS front a_y [m/s^2] of one window on one track segment, and the solver result code."""
+    """Traceable RMS front a_y [m/s^2] of one window on one track segment, and a result code: the
+    solver's (0 for success), or OFF_SEGMENT when the front slipper ran past the segment's end."""
     c, y0, t0 = window_start(case, window, track)
     t1 = t0 + window.duration_s
     save = solve.SaveTimes(jnp.stack([t0 + window.settle_s, t1]))
     _, ys, result, _ = solve.solve(c, y0, t0, t1, scheme, save, max_steps)
     i2 = ys[:, dynamics.AY2]
-    return jnp.sqrt((i2[1] - i2[0]) / (window.duration_s - window.settle_s)), result._value
+    off = ys[-1, dynamics.X] + jnp.max(c.slippers.xi_m) > track.x0_m + track.length_m
+    code = jnp.where(off & (result._value == 0), OFF_SEGMENT, result._value)
+    return jnp.sqrt((i2[1] - i2[0]) / (window.duration_s - window.settle_s)), code
 
 
 def _diagnostic_outputs(t, y, case):
@@ -196,6 +216,11 @@ def evaluate(case, designs=None, seeds=range(32), window=Window(), scheme=None, 
     codes, values = np.asarray(codes), np.asarray(rms) / G_M_S2
     if np.any(codes != 0) or not np.all(np.isfinite(values)):
         bad = np.argwhere((codes != 0) | ~np.isfinite(values))[0]
+        if codes[tuple(bad)] == OFF_SEGMENT:
+            raise solve.SimulationError(f"montecarlo.evaluate: at design {bad[0]}, seed {seeds[bad[1]]} the sled ran past "
+                                        "the end of its rail segment: the tracks are too short for the window "
+                                        f"({window.duration_s} s at {window.vx_m_s} m/s needs about "
+                                        f"{window_length_m(window):.0f} m; see window_length_m)")
         raise solve.SimulationError(f"montecarlo.evaluate: window failed at design {bad[0]}, seed {seeds[bad[1]]}, "
                                     f"spectrum {spectrum_index[bad[1]]} (solver code {codes[tuple(bad)]}, "
                                     f"value {values[tuple(bad)]})")

@@ -13,13 +13,13 @@ import os
 
 
 def backend_started():
-    """True once JAX has created a backend (after which these settings no longer apply)."""
-    try:
-        from jax._src import xla_bridge
+    """True once JAX has created a backend (after which these settings no longer apply).
 
-        return bool(xla_bridge._backends)
-    except Exception:  # pragma: no cover - private API moved
-        return False
+    Uses xla_bridge.backends_are_initialized (JAX's internal module; there is no public query). If
+    that moves, this raises rather than guess, since a wrong answer would silently drop a setting."""
+    from jax._src import xla_bridge
+
+    return bool(xla_bridge.backends_are_initialized())
 
 
 def enable_float64():

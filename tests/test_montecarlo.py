@@ -95,3 +95,12 @@ def test_common_random_numbers_identified_case(paper_case):
     assert np.array_equal(res.values_g[0], res.values_g[1])
     other = montecarlo.evaluate(paper_case, {"gap_m": np.array([2e-3])}, [7, 9], SHORT)
     assert other.values_g[0, 0] == res.values_g[0, 0]
+
+
+def test_window_longer_than_its_segment_is_an_error(release_case):
+    """Tracks made for a short window, used for a long one: an error, not a number from held end heights."""
+    short = montecarlo.Window(duration_s=0.01, settle_s=0.002)
+    tracks = montecarlo.window_tracks(release_case, short, [1, 2])
+    with pytest.raises(jaxsled.SimulationError, match="ran past the end of its rail segment"):
+        montecarlo.evaluate(release_case, None, [1, 2], montecarlo.Window(duration_s=0.06, settle_s=0.01),
+                            tracks=tracks)

@@ -135,3 +135,13 @@ def test_designs_gap_in_millimetres_is_refused():
 
     with pytest.raises(ValueError, match=r"designs.gap_m: 2.0 m.*looks like millimetres"):
         montecarlo.check_designs(make_case(), {"gap_m": [1.0, 2.0]})
+
+
+@pytest.mark.parametrize("kw, message", [(dict(margin_m=0.0), "a margin > 0"), (dict(vx_m_s=-5.0), "a speed > 0"),
+                                         (dict(settle_s=0.3), "0 <= settle_s < duration_s"),
+                                         (dict(t_s=float("nan")), "Window.t_s = nan")])
+def test_bad_windows_are_refused(kw, message):
+    from jaxsled.montecarlo import Window
+
+    with pytest.raises(ValueError, match=message):
+        Window(**kw)

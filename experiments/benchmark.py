@@ -109,7 +109,7 @@ def _wear_costs(case, scheme, repeats):
     from jaxsled import wear, workflow
     from jaxsled.case import DATA_DIR
 
-    sur = wear.load_surrogate(DATA_DIR / "dang2022" / "wear.json")
+    sur = wear.load_case_surrogate(DATA_DIR / "dang2022")
     quiet = lambda m: None  # noqa: E731
 
     sol = jaxsled.simulate(case, scheme=scheme)

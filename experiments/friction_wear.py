@@ -69,7 +69,7 @@ def main(argv=None):
 
     import jaxsled
     from jaxsled import analysis, montecarlo, plots, records, stats, validate, wear, workflow
-    from jaxsled.case import DATA_DIR, WearProfile
+    from jaxsled.case import WearProfile
     from jaxsled.dynamics import TH
     from jaxsled.friction import PVFriction
 
@@ -77,7 +77,7 @@ def main(argv=None):
     log = lambda msg: print(msg, flush=True)  # noqa: E731
     seed_label = "of the case file" if a.seed is None else a.seed
     case = jaxsled.load_case(a.case_folder, seed=a.seed)
-    surrogate = wear.load_surrogate(DATA_DIR / "dang2022" / "wear.json")
+    surrogate = wear.load_case_surrogate(a.case_folder)
     samples = None
     if a.mu_samples is not None:
         cols = validate.read_csv_columns(a.mu_samples, ("pv_MPa_m_s", "mu"))

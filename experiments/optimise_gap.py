@@ -67,10 +67,9 @@ def main(argv=None):
     window = montecarlo.Window(duration_s=0.03, settle_s=0.01) if a.quick else montecarlo.Window()
     if a.after_wear:
         from jaxsled import wear, workflow
-        from jaxsled.case import DATA_DIR
 
         log("[optimise_gap] design after wear: pass 1 and the wear surrogate")
-        sur = wear.load_surrogate(DATA_DIR / "dang2022" / "wear.json")
+        sur = wear.load_case_surrogate(a.case_folder)
         profile, s_w, wr = workflow.wear_for_windows(case, sur, window.vx_m_s)  # h at the window's start
         case = eqx.tree_at(lambda c: c.wear, case, profile)
         worn_at = dict(window_position_m=s_w, wear_height_mm=float(np.interp(s_w, wr.s_grid_m, wr.height_m) * 1e3))

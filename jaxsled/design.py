@@ -269,6 +269,17 @@ def project(u):
     return optax.projections.projection_box(jnp.asarray(u), 0.0, 1.0)
 
 
+def _check_settings(u0, iterations, learning_rate, clip):
+    if not (isinstance(iterations, (int, np.integer)) and iterations >= 1):
+        raise ValueError(f"minimise: iterations = {iterations}; expected an integer >= 1")
+    for name, v in (("learning_rate", learning_rate), ("clip", clip)):
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"minimise: {name} = {v}; expected a finite number > 0")
+    u0 = np.asarray(u0, dtype=np.float64)
+    if u0.ndim != 1 or not np.all(np.isfinite(u0)):
+        raise ValueError(f"minimise: u0 = {u0.tolist()}; expected a finite 1-D point of the unit box")
+
+
 def minimise(estimate, u0, iterations=8, learning_rate=0.15, clip=1.0, callback=None):
     """Projected optax minimisation on the unit box: clip the gradient norm, Adam step, project.
 
@@ -276,7 +287,8 @@ def minimise(estimate, u0, iterations=8, learning_rate=0.15, clip=1.0, callback=
     iterations (noisy gradients: large early steps, settled late iterates).
     estimate(u, iteration) -> (gradient (k,), info); callback(iteration, u, info) is called
     before each step. Returns the final u."""
-    schedule = optax.cosine_decay_schedule(learning_rate, max(iterations, 1), alpha=0.1)
+    _check_settings(u0, iterations, learning_rate, clip)
+    schedule = optax.cosine_decay_schedule(learning_rate, iterations, alpha=0.1)
     opt = optax.chain(optax.clip_by_global_norm(clip), optax.adam(schedule))
     u = project(jnp.asarray(u0, dtype=jnp.float64))
     state = opt.init(u)
@@ -298,6 +310,10 @@ def optimise(case, space, u0, seeds, estimator="finite_difference", iterations=8
     in SI and unit coordinates, objective and its standard error [g], gradient and its standard error)."""
     if estimator not in ESTIMATORS:
         raise ValueError(f"optimise: estimator {estimator!r}; expected one of {sorted(ESTIMATORS)}")
+    if np.shape(u0) != (len(space.names),):
+        raise ValueError(f"optimise: u0 has shape {np.shape(u0)}; expected ({len(space.names)},), one unit "
+                         f"coordinate per design variable {space.names}")
+    _check_settings(u0, iterations, learning_rate, clip)
     est_fn = ESTIMATORS[estimator]
     tracks = montecarlo.window_tracks(case, window, np.atleast_1d(seeds))
     history = []

@@ -100,6 +100,9 @@ def fit_pv_friction(pv_MPa_m_s, mu, iterations=200):
     a1, b1, a2, b2 = p[0], np.exp(p[1]) / scale, p[2], np.exp(p[3]) / scale
     if b1 < b2:
         a1, b1, a2, b2 = a2, b2, a1, b1
+    if a1 < 0 or a2 < 0:
+        raise ValueError(f"fit_pv_friction: the best fit has a negative amplitude (a1 = {a1:.4g}, a2 = {a2:.4g}): "
+                         "the samples are not of Eq. 18's decaying form (does mu rise with PV?)")
     resid = r - y
     report = dict(a1=float(a1), b1=float(b1), a2=float(a2), b2=float(b2), samples=int(x.size),
                   rms_residual=float(np.sqrt(np.mean(resid**2))), max_abs_residual=float(np.max(np.abs(resid))))

@@ -235,10 +235,23 @@ class WearSurrogate(eqx.Module):
 
 
 @eqx.filter_jit
-def wear_rates(surrogate, speeds_m_s, pressures_Pa, contact_fractions, smooth_width=None):
-    """Wear rates [m/m] at several (speed, RMS non-zero pressure, contact fraction) points (Fig. 17)."""
+def _wear_rates(surrogate, speeds_m_s, pressures_Pa, contact_fractions, smooth_width):
     return jax.vmap(lambda v, p, f: surrogate.wear_rate(v, p, f, smooth_width))(
         speeds_m_s, pressures_Pa, contact_fractions)
+
+
+def wear_rates(surrogate, speeds_m_s, pressures_Pa, contact_fractions, smooth_width=None):
+    """Wear rates [m/m] at several (speed, RMS non-zero pressure, contact fraction) points (Fig. 17).
+
+    Concrete inputs are checked first: speeds and pressures finite and >= 0, fractions in [0, 1]."""
+    arrays = (speeds_m_s, pressures_Pa, contact_fractions)
+    if not any(isinstance(a, jax.core.Tracer) for a in arrays):
+        validate.positive("wear_rates: speeds_m_s", speeds_m_s, allow_zero=True)
+        validate.positive("wear_rates: pressures_Pa", pressures_Pa, allow_zero=True)
+        f = validate.positive("wear_rates: contact_fractions", contact_fractions, allow_zero=True)
+        if np.any(f > 1):
+            raise ValueError(f"wear_rates: contact_fractions: value {f.max()}; expected a fraction in [0, 1]")
+    return _wear_rates(surrogate, speeds_m_s, pressures_Pa, contact_fractions, smooth_width)
 
 
 def wear_height(s_grid_m, speed_of_s_m_s, speeds_m_s, rates):
@@ -264,6 +277,17 @@ def linearity_r2(s_m, h_m):
     s, h = np.asarray(s_m), np.asarray(h_m)
     fit = np.polyval(np.polyfit(s, h, 1), s)
     return float(1.0 - np.sum((h - fit) ** 2) / np.sum((h - h.mean()) ** 2))
+
+
+def load_case_surrogate(case_folder):
+    """The wear surrogate of a case folder (its wear.json: the slipper and rail materials and the
+    surrogate's scale, fitted per case); FileNotFoundError naming the folder if it has none."""
+    path = Path(case_folder) / "wear.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"case folder {Path(case_folder)}: no wear.json (the wear surrogate of its slipper); "
+                                "copy one from jaxsled/data/dang2022 and fit its scale with "
+                                "python -m experiments.calibrate_wear --case FOLDER")
+    return load_surrogate(path)
 
 
 def load_surrogate(path):

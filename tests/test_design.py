@@ -95,3 +95,15 @@ def test_per_slipper_variables(paper_case):
                              "both common and per-slipper"), (("gap_m[5]",), {"case": paper_case}, "slipper 5 of 3")):
         with pytest.raises(ValueError, match=match):
             design.Space.build(names, **kw)
+
+
+@pytest.mark.parametrize("kw, message", [(dict(iterations=0), "iterations = 0"), (dict(iterations=-2), "iterations = -2"),
+                                         (dict(learning_rate=float("nan")), "learning_rate = nan"),
+                                         (dict(u0=[0.5, 0.5]), "u0 has shape \\(2,\\)")])
+def test_optimise_refuses_bad_settings_before_any_compile(paper_case, kw, message):
+    sp = design.Space.build(("gap_m",))
+    args = dict(u0=[0.5], iterations=2, learning_rate=0.1)
+    args.update(kw)
+    u0 = args.pop("u0")
+    with pytest.raises(ValueError, match=message):
+        design.optimise(paper_case, sp, u0, [1, 2], **args)

@@ -47,3 +47,11 @@ def test_pv_fit_rejects_bad_samples(pv, mu, match):
 
     with pytest.raises(ValueError, match=match):
         fit_pv_friction(pv, mu)
+
+
+def test_fit_refuses_mu_rising_with_pv():
+    from jaxsled.friction import fit_pv_friction
+
+    pv = np.linspace(0.0, 2000.0, 10)
+    with pytest.raises(ValueError, match="negative amplitude"):
+        fit_pv_friction(pv, 0.1 + 1e-4 * pv)

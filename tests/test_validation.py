@@ -145,3 +145,11 @@ def test_bad_windows_are_refused(kw, message):
 
     with pytest.raises(ValueError, match=message):
         Window(**kw)
+
+
+def test_case_folder_without_wear_surrogate_names_the_folder(tmp_path):
+    from jaxsled import wear
+
+    with pytest.raises(FileNotFoundError, match="no wear.json"):
+        wear.load_case_surrogate(tmp_path)
+    assert wear.load_case_surrogate(jaxsled.case.case_folder("dang2022_release")).spacing_m > 0

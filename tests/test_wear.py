@@ -144,3 +144,8 @@ def test_worn_profile_placed_at_a_window():
     prof = wr.profile(origin_m=60.0)
     assert float(prof.height(0.0)) == pytest.approx(6e-5)
     assert float(prof.height(10.0)) == pytest.approx(7e-5)
+
+
+def test_wear_rates_refuse_nan_speed(surrogate):
+    with pytest.raises(ValueError, match="speeds_m_s: value nan is not finite"):
+        wear.wear_rates(surrogate, np.array([100.0, np.nan]), np.array([1e6, 1e6]), np.array([0.2, 0.2]))

@@ -32,6 +32,8 @@ def main(argv=None):
     p.add_argument("--sigma", type=float, default=0.25, help="initial CMA-ES step in unit coordinates")
     p.add_argument("--seed", type=int, default=0, help="seed of the search (default %(default)s)")
     p.add_argument("--validation-tracks", type=int, default=128, help="fresh track seeds for the best point")
+    p.add_argument("--search-tracks", type=int, default=None, metavar="N",
+                   help="search track seeds (default: the targets file's evaluation.tracks)")
     p.add_argument("--resume", action="store_true", help="continue the checkpoint in --out")
     p.add_argument("--assess", action="store_true",
                    help="no search: the case as it is against the targets on the validation tracks (assess.json)")
@@ -56,6 +58,11 @@ def main(argv=None):
     if checkpoint.exists() and not a.resume and not a.assess:
         p.error(f"--out {a.out}: holds a checkpoint of an earlier search; pass --resume to continue it or "
                 "choose another --out")
+    if a.search_tracks is not None:
+        if a.search_tracks < 2 or evaluation.first_seed + a.search_tracks > 200_000:
+            p.error(f"--search-tracks {a.search_tracks}: expected 2 or more, with the search seeds "
+                    f"({evaluation.first_seed}..) below the validation seeds (200000..)")
+        evaluation = evaluation.with_tracks(a.search_tracks, evaluation.first_seed)
     if a.quick:
         evaluation = evaluation.with_tracks(4, evaluation.first_seed)
         a.budget, a.popsize, a.validation_tracks = 4, 2, 4

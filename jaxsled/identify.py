@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import montecarlo, params, records, solve
+from . import montecarlo, params, records, sharding, solve
 from .loads import G_M_S2
 from .montecarlo import Window
 from .stats import curve_minimum, mean_and_se, ratio_of_means
@@ -282,15 +282,7 @@ def evaluate_points(case, parameters, points, evaluation, speed_wins, scheme=Non
     gap. The points are split over the local devices (padded to a multiple of their number)."""
     scheme = solve.DEFAULT_SCHEME() if scheme is None else scheme
     pts = np.atleast_2d(np.asarray(points, dtype=np.float64))
-    devices = jax.devices() if devices is None else devices
-    n_dev = len(devices)
-    pad = (-pts.shape[0]) % n_dev
-    padded = np.concatenate([pts, np.repeat(pts[-1:], pad, axis=0)]) if pad else pts
-    x = jnp.asarray(padded)
-    if n_dev > 1:
-        from jax.sharding import Mesh, NamedSharding, PartitionSpec
-
-        x = jax.device_put(x, NamedSharding(Mesh(np.array(devices), ("points",)), PartitionSpec("points")))
+    x, _ = sharding.split(jnp.asarray(pts), devices)
     w5 = evaluation.window
     gaps = np.r_[np.asarray(evaluation.gaps_m), np.full(len(speed_wins), evaluation.reference_gap_m)]
     wins = _stack([w5] * len(evaluation.gaps_m) + list(speed_wins))

@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import dynamics, params, solve, validate
+from . import dynamics, params, sharding, solve, validate
 from .stats import mean_and_se
 from .loads import G_M_S2
 from .track import synthesize
@@ -191,14 +191,16 @@ class MCResult(eqx.Module):
         return np.stack([m for m, _ in stats], axis=1), np.stack([e for _, e in stats], axis=1)
 
 
-def evaluate(case, designs=None, seeds=range(32), window=Window(), scheme=None, tracks=None, spectra=None):
+def evaluate(case, designs=None, seeds=range(32), window=Window(), scheme=None, tracks=None, spectra=None,
+             devices=None):
     """RMS front a_y [g] of `window` for every design point x every track seed, with common random numbers.
 
     designs: {field: (D,) or (D, n_slippers)} over DESIGN_FIELDS (None: the case as it is, D = 1).
     Every design sees the same track segments (one per seed), so differences between designs are
     not confounded by different rails. spectra: TrackSpectrum list (PSD classes or amplitudes) to
     sample instead of the case's, each with every seed (see `window_tracks`). One compiled vmap
-    over designs and tracks.
+    over designs and tracks, the tracks split over `devices` (default: all local devices; see
+    `jaxsled.sharding`).
     """
     designs, n_designs = check_designs(case, designs)
     seeds = np.atleast_1d(np.asarray(seeds))
@@ -211,9 +213,10 @@ def evaluate(case, designs=None, seeds=range(32), window=Window(), scheme=None, 
     scheme = solve.DEFAULT_SCHEME() if scheme is None else scheme
     n = solve.bucket_steps(scheme.max_steps(window.duration_s))
     batched = {k: jnp.asarray(v) for k, v in designs.items()}
+    split_tracks, n_tracks = sharding.split(tracks, devices)  # tracks over the local devices
     rms, codes = _grid(case, window, batched if designs else {"gap_m": jnp.asarray(case.slippers.gap_m)[None]},
-                       tracks, scheme, n)
-    codes, values = np.asarray(codes), np.asarray(rms) / G_M_S2
+                       split_tracks, scheme, n)
+    codes, values = np.asarray(codes)[:, :n_tracks], np.asarray(rms)[:, :n_tracks] / G_M_S2
     if np.any(codes != 0) or not np.all(np.isfinite(values)):
         bad = np.argwhere((codes != 0) | ~np.isfinite(values))[0]
         if codes[tuple(bad)] == OFF_SEGMENT:

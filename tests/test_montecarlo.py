@@ -104,3 +104,42 @@ def test_window_longer_than_its_segment_is_an_error(release_case):
     with pytest.raises(jaxsled.SimulationError, match="ran past the end of its rail segment"):
         montecarlo.evaluate(release_case, None, [1, 2], montecarlo.Window(duration_s=0.06, settle_s=0.01),
                             tracks=tracks)
+
+
+def _two_device_run():
+    """A fresh process with two XLA host devices: the tracks split over both (5 tracks: one padded)
+    and the same evaluation on one device; returns the max difference in ulp and whether bitwise."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import os\n"
+            "os.environ['XLA_FLAGS'] = '--xla_force_host_platform_device_count=2 --xla_cpu_multi_thread_eigen=false'\n"
+            "import jax, numpy as np, jaxsled\n"
+            "from jaxsled import montecarlo\n"
+            "jaxsled.enable_float64()\n"
+            "assert len(jax.devices()) == 2\n"
+            "case = jaxsled.load_case('dang2022_release')\n"
+            "w = montecarlo.Window(duration_s=0.01, settle_s=0.002)\n"
+            "d = {'gap_m': np.array([1.5e-3, 2.5e-3])}\n"
+            "two = montecarlo.evaluate(case, d, [3, 4, 5, 6, 7], w).values_g\n"
+            "one = montecarlo.evaluate(case, d, [3, 4, 5, 6, 7], w, devices=jax.devices()[:1]).values_g\n"
+            "ulp = np.max(np.abs(one - two) / np.spacing(np.abs(one)))\n"
+            "print('RESULT', one.shape, float(ulp), bool(np.array_equal(one, two)))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600,
+                         env={**os.environ, "JAX_ENABLE_X64": "1"})
+    assert out.returncode == 0, out.stderr[-2000:]
+    line = [x for x in out.stdout.splitlines() if x.startswith("RESULT")][0]
+    assert line.startswith("RESULT (2, 5)")
+    _, _, _, ulp, bitwise = line.split()
+    return float(ulp), bitwise == "True"
+
+
+def test_evaluate_on_two_host_devices_matches_one_to_rounding():
+    ulp, _ = _two_device_run()
+    assert ulp <= 4
+
+
+@pytest.mark.xfail(strict=True, reason="known: the two-device program differs from the one-device one by 1 ulp")
+def test_evaluate_on_two_host_devices_matches_one_bitwise():
+    assert _two_device_run()[1]

@@ -45,10 +45,18 @@ def cores_allowed():
     return os.cpu_count() or 1
 
 
+def can_pin():
+    """True where this platform can restrict a process to some cores (Linux)."""
+    return hasattr(os, "sched_setaffinity")
+
+
 def pin(n_cores=1):
     """Restrict this process to its first n_cores allowed cores; returns the cores kept."""
     if backend_started():
         raise RuntimeError("jaxsled.runtime.pin must be called before the first JAX computation")
+    if not can_pin():
+        raise RuntimeError("jaxsled.runtime.pin: this platform has no os.sched_setaffinity (Linux only); "
+                           "use runtime.host_devices or leave the default threads")
     allowed = sorted(os.sched_getaffinity(0))
     keep = set(allowed[: max(1, int(n_cores))])
     os.sched_setaffinity(0, keep)
@@ -69,6 +77,6 @@ def describe():
     """Threads and devices in force, for benchmark records."""
     import jax
 
-    return dict(cores_allowed=sorted(os.sched_getaffinity(0)), os_cpu_count=os.cpu_count(),
+    return dict(cores_allowed=cores_allowed(), os_cpu_count=os.cpu_count(),
                 xla_flags=os.environ.get("XLA_FLAGS", ""), devices=[str(d) for d in jax.devices()],
                 jax_version=jax.__version__)

@@ -2,7 +2,7 @@
 
 from jaxsled import runtime
 
-if not runtime.backend_started():
+if not runtime.backend_started() and runtime.can_pin():
     runtime.pin(1)
 runtime.enable_float64()
 

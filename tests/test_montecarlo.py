@@ -87,10 +87,9 @@ def test_ratio_of_means_and_its_standard_error():
     assert r == pytest.approx(1.0) and se == pytest.approx(np.std(a - b, ddof=1) / 2 / b.mean())
 
 
-@pytest.mark.xfail(strict=True, reason="known: on the identified case (band spectrum, aero fluctuation) the same "
-                   "(design, seed) in batches of different composition differs in the last bit; to fix with the "
-                   "bitwise device and batch tests of the scale work")
 def test_common_random_numbers_identified_case(paper_case):
+    """The built-in case (band spectrum, aero fluctuation): the same (design, seed) gives the same bits
+    in batches of different composition."""
     res = montecarlo.evaluate(paper_case, {"gap_m": np.array([2e-3, 2e-3])}, [7, 8], SHORT)
     assert np.array_equal(res.values_g[0], res.values_g[1])
     other = montecarlo.evaluate(paper_case, {"gap_m": np.array([2e-3])}, [7, 9], SHORT)

@@ -1,0 +1,113 @@
+"""Mach-5 windows per second of `montecarlo.evaluate` on 1..N XLA devices; writes benchmark_devices.json.
+
+For each device count (--devices, default 1 and the allowed cores) a fresh process is started with
+that many XLA host devices (single-threaded XLA operations on each), and the evaluator runs the
+built-in case's Mach-5 window on batches of --batches track seeds: one call to compile, then the
+median of --repeats timed calls. Also records the largest difference between device counts of the
+per-window values, in ulp, and the mean and SE of the largest batch on each.
+
+    python -m experiments.benchmark_devices [--devices 1 2] [--batches 32 128] [--repeats 3] [--out DIR]
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+from experiments import _cli
+
+
+def child(n_devices, batches, repeats, case_name):
+    """Runs in the fresh process: {batch: {...}} timings and the values of the largest batch."""
+    import os
+
+    os.environ["XLA_FLAGS"] = (f"--xla_force_host_platform_device_count={n_devices} "
+                               "--xla_cpu_multi_thread_eigen=false")
+    import time
+
+    import jax
+    import numpy as np
+
+    import jaxsled
+    from jaxsled import montecarlo
+
+    jaxsled.enable_float64()
+    case = jaxsled.load_case(case_name)
+    w = montecarlo.Window()
+    out = {}
+    values = None
+    for b in batches:
+        seeds = np.arange(1000, 1000 + b)
+        tracks = montecarlo.window_tracks(case, w, seeds)
+        t = time.perf_counter()
+        res = montecarlo.evaluate(case, None, seeds, w, tracks=tracks)
+        first = time.perf_counter() - t
+        times = []
+        for _ in range(repeats):
+            t = time.perf_counter()
+            montecarlo.evaluate(case, None, seeds, w, tracks=tracks)
+            times.append(time.perf_counter() - t)
+        steady = float(np.median(times))
+        out[str(b)] = dict(batch=b, first_call_s=first, steady_s=steady, windows_per_s=b / steady)
+        values = res.values_g[0].tolist()
+    return dict(devices=len(jax.devices()), timings=out, values_g=values)
+
+
+def main(argv=None):
+    p = _cli.parser(__doc__, "out/benchmark_devices", quick=False)
+    p.add_argument("--devices", type=int, nargs="+", default=None, help="device counts (default: 1 and the cores)")
+    p.add_argument("--batches", type=int, nargs="+", default=[32, 128], help="track seeds per call")
+    p.add_argument("--repeats", type=int, default=3, help="timed calls after the compile call (median)")
+    p.add_argument("--child", type=int, default=None, help=argparse_suppress())
+    a = p.parse_args(argv)
+    if a.child is not None:
+        print("RESULT " + json.dumps(child(a.child, a.batches, a.repeats, a.case)))
+        return None
+    _cli.check(p, a)
+    from jaxsled import runtime
+
+    counts = a.devices or sorted({1, runtime.cores_allowed()})
+    if any(n < 1 for n in counts) or any(b < 1 for b in a.batches) or a.repeats < 1:
+        p.error(f"--devices {counts}, --batches {a.batches}, --repeats {a.repeats}: expected positive integers")
+    runs = {}
+    for n in counts:
+        cmd = [sys.executable, "-m", "experiments.benchmark_devices", "--child", str(n), "--case", a.case,
+               "--repeats", str(a.repeats), "--batches", *map(str, a.batches)]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"benchmark_devices: the {n}-device process failed:\n{proc.stderr[-3000:]}")
+        runs[n] = json.loads([x for x in proc.stdout.splitlines() if x.startswith("RESULT ")][-1][7:])
+        for t in runs[n]["timings"].values():
+            print(f"[benchmark_devices] {n} device(s), batch {t['batch']}: {t['windows_per_s']:.1f} windows/s "
+                  f"(compile + first call {t['first_call_s']:.1f} s)", flush=True)
+    import numpy as np
+
+    _cli.start(devices=None)
+    from jaxsled import records
+
+    base = np.asarray(runs[counts[0]]["values_g"])
+    ulp = {str(n): float(np.max(np.abs(np.asarray(r["values_g"]) - base) / np.spacing(np.abs(base))))
+           for n, r in runs.items()}
+    from jaxsled import stats
+
+    means = {str(n): dict(zip(("mean_g", "se_g"), map(float, stats.mean_and_se(r["values_g"])))) for n, r in runs.items()}
+    result = dict(runs={str(n): r["timings"] for n, r in runs.items()}, ulp_against_first=ulp,
+                  largest_batch_mean=means,
+                  speedup={str(n): {b: runs[n]["timings"][b]["windows_per_s"] / runs[counts[0]]["timings"][b]["windows_per_s"]
+                                    for b in runs[n]["timings"]} for n in counts},
+                  machine=runtime.describe())
+    records.write_json(a.out / "benchmark_devices.json", result, records.provenance(a.case_folder, a.case))
+    print(f"[benchmark_devices] speedup over {counts[0]} device(s): {result['speedup']}; ulp: {ulp}; means: {means}; "
+          f"wrote {a.out / 'benchmark_devices.json'}")
+    return result
+
+
+def argparse_suppress():
+    import argparse
+
+    return argparse.SUPPRESS
+
+
+if __name__ == "__main__":
+    main()

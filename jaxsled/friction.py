@@ -6,8 +6,20 @@ the units in which the paper's Eq. 18 is fitted.
 
 from __future__ import annotations
 
+import math
+
 import equinox as eqx
+import jax
 import jax.numpy as jnp
+
+
+def _check_nonnegative(where, **values):
+    """Concrete values must be finite and >= 0 (traced ones are checked where they were made)."""
+    for name, v in values.items():
+        if isinstance(v, jax.core.Tracer) or jnp.ndim(v):
+            continue
+        if not (math.isfinite(float(v)) and float(v) >= 0):
+            raise ValueError(f"{where}.{name} = {float(v)}; expected a finite number >= 0")
 
 
 class AbstractFriction(eqx.Module):
@@ -22,6 +34,9 @@ class ConstantFriction(AbstractFriction):
 
     value: float = 0.2
 
+    def __check_init__(self):
+        _check_nonnegative("ConstantFriction", value=self.value)
+
     def mu(self, pressure_MPa, speed_m_s):
         """mu [-], independent of P and V."""
         return jnp.full(jnp.broadcast_shapes(jnp.shape(pressure_MPa), jnp.shape(speed_m_s)), self.value)
@@ -34,6 +49,9 @@ class PVFriction(AbstractFriction):
     b1: float = 3.889e-4
     a2: float = 0.2994
     b2: float = 1.435e-5
+
+    def __check_init__(self):
+        _check_nonnegative("PVFriction", a1=self.a1, b1=self.b1, a2=self.a2, b2=self.b2)
 
     def mu(self, pressure_MPa, speed_m_s):
         """mu [-] at pressure [MPa] and sliding speed [m/s] (Eq. 18)."""

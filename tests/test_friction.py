@@ -55,3 +55,11 @@ def test_fit_refuses_mu_rising_with_pv():
     pv = np.linspace(0.0, 2000.0, 10)
     with pytest.raises(ValueError, match="negative amplitude"):
         fit_pv_friction(pv, 0.1 + 1e-4 * pv)
+
+
+@pytest.mark.parametrize("build, message", [(lambda: ConstantFriction(-0.5), "ConstantFriction.value = -0.5"),
+                                            (lambda: ConstantFriction(float("nan")), "value = nan"),
+                                            (lambda: PVFriction(a1=-1.0), "PVFriction.a1 = -1.0")])
+def test_friction_laws_refuse_bad_values(build, message):
+    with pytest.raises(ValueError, match=message):
+        build()

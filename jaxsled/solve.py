@@ -102,6 +102,16 @@ class Scheme(eqx.Module):
     fixed_dt_s: float | None = eqx.field(static=True, default=None)
     dtmax_s: float | None = eqx.field(static=True, default=None)
 
+    def __check_init__(self):
+        for k in ("fixed_dt_s", "dtmax_s", "dt0_s"):
+            v = getattr(self, k)
+            if v is not None and not isinstance(v, jax.core.Tracer) and not (math.isfinite(v) and 0 < v < 1e-2):
+                raise ValueError(f"scheme {self.name}: {k} = {v} s; expected a finite step > 0 and below 0.01 s "
+                                 "(contacts last about a millisecond)")
+        if self.fixed_dt_s is None and self.dtmax_s is None:
+            raise ValueError(f"scheme {self.name}: an adaptive scheme needs dtmax_s (uncapped controllers step "
+                             "over impacts)")
+
     def max_steps(self, duration_s):
         """A max_steps bound for a span of duration_s [s]: exact for fixed steps, 4x the capped count otherwise."""
         if self.fixed_dt_s is not None:

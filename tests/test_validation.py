@@ -153,3 +153,13 @@ def test_case_folder_without_wear_surrogate_names_the_folder(tmp_path):
     with pytest.raises(FileNotFoundError, match="no wear.json"):
         wear.load_case_surrogate(tmp_path)
     assert wear.load_case_surrogate(jaxsled.case.case_folder("dang2022_release")).spacing_m > 0
+
+
+@pytest.mark.parametrize("build, message", [(lambda s: s.symplectic_euler(-5e-6), "fixed_dt_s = -5e-06"),
+                                            (lambda s: s.rk4(float("nan")), "fixed_dt_s = nan"),
+                                            (lambda s: s.adaptive(dtmax_s=1.0), "dtmax_s = 1.0")])
+def test_bad_schemes_are_refused(build, message):
+    from jaxsled import solve
+
+    with pytest.raises(ValueError, match=message):
+        build(solve)

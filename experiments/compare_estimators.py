@@ -12,31 +12,27 @@ estimate costing one second would have). Writes estimators.json and estimators.m
 
 from __future__ import annotations
 
-import argparse
 import time
-from pathlib import Path
 
 from experiments import _cli
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", type=Path, default=Path("out/compare_estimators"))
+    p = _cli.parser(__doc__, "out/compare_estimators", quick=False, quiet=False)
     p.add_argument("--gaps-mm", type=float, nargs="+", default=[1.5, 1.9, 2.5])
     p.add_argument("--ref-tracks", type=int, default=128)
     p.add_argument("--tracks", type=int, default=32, help="tracks per estimate (pathwise: a quarter)")
     p.add_argument("--h", type=float, default=0.1, help="finite-difference step in u (default 0.1 = 0.2 mm)")
     p.add_argument("--quick", action="store_true", help="short windows and few tracks (a smoke test)")
     a = p.parse_args(argv)
+    _cli.check(p, a)
     _cli.start()
     import numpy as np
 
     import jaxsled
     from jaxsled import design, montecarlo, records
-    from jaxsled.case import case_folder
 
-    a.out.mkdir(parents=True, exist_ok=True)
-    case = jaxsled.load_case("dang2022")
+    case = jaxsled.load_case(a.case_folder)
     window = montecarlo.Window(duration_s=0.02, settle_s=0.005) if a.quick else montecarlo.Window()
     n_ref, n = (8, 4) if a.quick else (a.ref_tracks, a.tracks)
     space = design.Space.build(("gap_m",))
@@ -71,7 +67,7 @@ def main(argv=None):
                   f"{bias / comb if comb > 0 else float('inf'):+.1f} SE) in {wall:.2f} s", flush=True)
     records.write_json(a.out / "estimators.json", dict(rows=rows, window=dict(
         duration_s=window.duration_s, settle_s=window.settle_s, vx_m_s=window.vx_m_s),
-        unit="g per unit u, u = (gap - 1 mm) / 2 mm", quick=a.quick), records.provenance(case_folder("dang2022"), "dang2022", seeds=seeds, reference_seeds=[int(ref_seeds[0]), int(ref_seeds[-1])]))
+        unit="g per unit u, u = (gap - 1 mm) / 2 mm", quick=a.quick), records.provenance(a.case_folder, a.case, seeds=seeds, reference_seeds=[int(ref_seeds[0]), int(ref_seeds[-1])]))
     lines = ["| gap [mm] | estimator | tracks | dJ/du [g] | SE | reference | bias [SE] | wall [s] | SE^2 x wall |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:

@@ -11,37 +11,33 @@ Writes window_vs_full.json to --out.
 
 from __future__ import annotations
 
-import argparse
 import time
-from pathlib import Path
 
 from experiments import _cli
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", type=Path, default=Path("out/window_vs_full"))
+    p = _cli.parser(__doc__, "out/window_vs_full", quick=False, quiet=False)
     p.add_argument("--gaps-mm", type=float, nargs="+", default=[1.5, 1.9, 2.5])
     p.add_argument("--full-seeds", type=int, default=8)
     p.add_argument("--window-tracks", type=int, default=64)
     a = p.parse_args(argv)
+    _cli.check(p, a)
     _cli.start()
     import numpy as np
 
     import jaxsled
     from jaxsled import analysis, montecarlo, records, stats
-    from jaxsled.case import case_folder
 
-    a.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     rows = []
     for g in a.gaps_mm:
         full = []
         for seed in range(a.full_seeds):
-            case = jaxsled.load_case("dang2022", seed=seed).with_gap(g * 1e-3)
+            case = jaxsled.load_case(a.case_folder, seed=seed).with_gap(g * 1e-3)
             sol = jaxsled.simulate(case)
             full.append(float(analysis.rms_by_speed(sol.ts, sol.ys, [1700.0], 25.0)[0]))
-        case = jaxsled.load_case("dang2022").with_gap(g * 1e-3)
+        case = jaxsled.load_case(a.case_folder).with_gap(g * 1e-3)
         win = montecarlo.evaluate(case, None, np.arange(1000, 1000 + a.window_tracks))
         fm, fs = stats.mean_and_se(full)
         diff = (win.mean_g[0] - fm) / np.hypot(win.se_g[0], fs)
@@ -51,7 +47,7 @@ def main(argv=None):
               f"windows {win.mean_g[0]:.1f} +- {win.se_g[0]:.1f} g ({a.window_tracks} tracks): {diff:+.1f} SE",
               flush=True)
     out = dict(rows=rows, wall_s=time.perf_counter() - t0)
-    records.write_json(a.out / "window_vs_full.json", out, records.provenance(case_folder("dang2022"), "dang2022", window_seeds=[1000, 1000 + a.window_tracks - 1],
+    records.write_json(a.out / "window_vs_full.json", out, records.provenance(a.case_folder, a.case, window_seeds=[1000, 1000 + a.window_tracks - 1],
                                                                       full_run_seeds=[0, a.full_seeds - 1]))
     return out
 

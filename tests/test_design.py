@@ -71,14 +71,14 @@ def test_minimise_stops_at_the_bound():
     assert u[0] == 0.0  # a positive slope pushes u down against the lower bound, not beyond
 
 
-def test_optimiser_lowers_the_real_objective(paper_case):
+def test_optimiser_lowers_the_real_objective(release_case):
     sp = design.Space.build(("damping",))
     seeds = [21, 22, 23]
     window = montecarlo.Window(duration_s=0.03, settle_s=0.01)
-    hist = design.optimise(paper_case, sp, [0.1], seeds, estimator="finite_difference", iterations=4,
+    hist = design.optimise(release_case, sp, [0.1], seeds, estimator="finite_difference", iterations=4,
                            learning_rate=0.2, window=window, log=lambda m: None, h=0.05)
     start, end = hist[0]["u"], hist[-1]["u"]
-    res = montecarlo.evaluate(paper_case, sp.designs(np.array([start, end])), seeds, window)
+    res = montecarlo.evaluate(release_case, sp.designs(np.array([start, end])), seeds, window)
     assert res.mean_g[1] < res.mean_g[0]
     assert all(0.0 <= h["u"][0] <= 1.0 for h in hist)
 

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxsled import records
+
 OUT = Path(__file__).resolve().parents[1] / "jaxsled" / "data" / "dang2022_release"
 
 T1_S, T2_S, T_TOTAL_S = 2.379, 6.166, 9.475  # paper, Section III.A.2
@@ -51,19 +53,17 @@ def thrust_table(levels_N, dt_s=0.0025):
 
 def write(levels_N):
     t, thrust = thrust_table(levels_N)
-    np.savetxt(OUT / "thrust.csv", np.c_[t, thrust], delimiter=",", header="t_s,thrust_N", comments="",
-               fmt=["%.6f", "%.3f"])
+    records.atomic_write_csv(OUT / "thrust.csv", np.c_[t, thrust], "t_s,thrust_N", fmt=["%.6f", "%.3f"])
     mt = np.array([0.0, T2_S, T_TOTAL_S])
     m = np.array([MASS0_KG, MASS0_KG, MASS0_KG * (1 - PROPELLANT_FRACTION)])
     J = np.array([INERTIA0_KG_M2, INERTIA0_KG_M2, INERTIA_END_KG_M2])
-    np.savetxt(OUT / "mass.csv", np.c_[mt, m, J], delimiter=",", header="t_s,mass_kg,pitch_inertia_kg_m2",
-               comments="", fmt="%.6f")
+    records.atomic_write_csv(OUT / "mass.csv", np.c_[mt, m, J], "t_s,mass_kg,pitch_inertia_kg_m2", fmt="%.6f")
     q = 0.5 * RHO_KG_M3 * (AERO_MACH * SOUND_SPEED_M_S) ** 2
-    np.savetxt(OUT / "aero.csv", np.c_[AERO_MACH, q * LIFT_AREA_M2, q * DRAG_AREA_M2, q * MOMENT_VOLUME_M3],
-               delimiter=",", header="mach,lift_N,drag_N,pitch_moment_N_m", comments="", fmt="%.4f")
+    records.atomic_write_csv(OUT / "aero.csv", np.c_[AERO_MACH, q * LIFT_AREA_M2, q * DRAG_AREA_M2, q * MOMENT_VOLUME_M3],
+                             "mach,lift_N,drag_N,pitch_moment_N_m", fmt="%.4f")
     spec = json.loads((OUT / "case.json").read_text())
     spec["thrust_levels_N"] = [float(x) for x in levels_N]
-    (OUT / "case.json").write_text(json.dumps(spec, indent=2) + "\n")
+    records.atomic_write_text(OUT / "case.json", json.dumps(spec, indent=2) + "\n")
 
 
 def main(argv=None):

@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import params, validate
+from . import params, records, validate
 from .runtime import require_float64
 from .contact import ExactContact, SmoothContact
 from .friction import AbstractFriction, ConstantFriction, PVFriction
@@ -211,11 +211,7 @@ def case_folder(name_or_folder):
 
 def read_spec(folder):
     """case.json of a case folder, parsed, with the file named in any JSON error."""
-    path = Path(folder) / "case.json"
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{path}: invalid JSON ({err})") from err
+    return records.read_json(Path(folder) / "case.json", "case")
 
 
 def load_case(name_or_folder="dang2022", seed=None, track=None):
@@ -302,13 +298,12 @@ def save_case(case, folder, template=None, description=None, provenance=None):
     th = np.asarray(L.thrust.ys)
     mp = np.asarray(L.mass_properties.ys)
     ae = np.asarray(L.aero_table.ys)
-    np.savetxt(folder / "thrust.csv", np.c_[np.asarray(L.thrust.x), th[:, 0]], delimiter=",", header="t_s,thrust_N",
-               comments="", fmt="%.9g")
-    np.savetxt(folder / "mass.csv", np.c_[np.asarray(L.mass_properties.x), mp], delimiter=",",
-               header="t_s,mass_kg,pitch_inertia_kg_m2", comments="", fmt="%.9g")
-    np.savetxt(folder / "aero.csv", np.c_[np.asarray(L.aero_table.x), ae], delimiter=",",
-               header="mach,lift_N,drag_N,pitch_moment_N_m", comments="", fmt="%.9g")
-    (folder / "case.json").write_text(json.dumps(spec, indent=2) + "\n")
+    records.atomic_write_csv(folder / "thrust.csv", np.c_[np.asarray(L.thrust.x), th[:, 0]], "t_s,thrust_N")
+    records.atomic_write_csv(folder / "mass.csv", np.c_[np.asarray(L.mass_properties.x), mp],
+                             "t_s,mass_kg,pitch_inertia_kg_m2")
+    records.atomic_write_csv(folder / "aero.csv", np.c_[np.asarray(L.aero_table.x), ae],
+                             "mach,lift_N,drag_N,pitch_moment_N_m")
+    records.atomic_write_text(folder / "case.json", json.dumps(spec, indent=2) + "\n")
     return folder
 
 

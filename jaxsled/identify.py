@@ -27,7 +27,6 @@ The loss is the sum of weighted squared residuals. Statistics: see `STATISTICS`.
 
 from __future__ import annotations
 
-import json
 import math
 import pickle
 import time
@@ -179,20 +178,10 @@ def _strict(where, d, allowed):
     _check_keys(where, d, allowed)
 
 
-def _read_json(path, what):
-    """Parsed JSON of a `what` file; ValueError naming the file for invalid JSON or an unreadable file."""
-    try:
-        return json.loads(Path(path).read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{path}: invalid JSON ({err})") from err
-    except OSError as err:
-        raise ValueError(f"{path}: cannot read the {what} file ({err.strerror})") from err
-
-
 def load_targets(path):
     """(Evaluation, [Target]) from a targets file (strict keys; every error names the file and field)."""
     path = Path(path)
-    spec = _read_json(path, "targets")
+    spec = records.read_json(path, "targets")
     try:
         return targets_from_dict(spec)
     except ValueError as err:
@@ -418,7 +407,7 @@ def best_point(record):
 def load_parameters(path):
     """[Parameter] from a parameters file {"parameters": [{path, lower, upper, log?, relative?, why?}, ...]}."""
     path = Path(path)
-    spec = _read_json(path, "parameters")
+    spec = records.read_json(path, "parameters")
     try:
         _strict("parameters file", spec, ("parameters", "description", "start"))
         raw = spec.get("parameters")

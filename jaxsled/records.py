@@ -42,6 +42,16 @@ def jsonable(obj):
     return obj
 
 
+def read_json(path, what):
+    """Parsed JSON of a `what` file; ValueError naming the file for invalid JSON or an unreadable file."""
+    try:
+        return json.loads(Path(path).read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: invalid JSON ({err})") from err
+    except OSError as err:
+        raise ValueError(f"{path}: cannot read the {what} file ({err.strerror})") from err
+
+
 def atomic_write_bytes(path, data):
     """Write bytes to path through a temporary file in the same folder and a rename."""
     path = Path(path)
@@ -54,6 +64,15 @@ def atomic_write_bytes(path, data):
 def atomic_write_text(path, text):
     """Write text to path through a temporary file and a rename."""
     return atomic_write_bytes(path, text.encode())
+
+
+def atomic_write_csv(path, rows, header, fmt="%.9g"):
+    """Write a 2-D array as CSV with a header line (np.savetxt format), atomically."""
+    import io
+
+    buf = io.StringIO()
+    np.savetxt(buf, np.asarray(rows), delimiter=",", header=header, comments="", fmt=fmt)
+    return atomic_write_text(path, buf.getvalue())
 
 
 def write_json(path, obj, provenance=None):

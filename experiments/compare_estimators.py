@@ -22,7 +22,7 @@ def main(argv=None):
     p.add_argument("--gaps-mm", type=float, nargs="+", default=[1.5, 1.9, 2.5])
     p.add_argument("--ref-tracks", type=int, default=128)
     p.add_argument("--tracks", type=int, default=32, help="tracks per estimate (pathwise: a quarter)")
-    p.add_argument("--h", type=float, default=0.1, help="finite-difference step in u (default 0.1 = 0.2 mm)")
+    p.add_argument("--h", type=float, default=0.2, help="finite-difference step in u (default %(default)s = 0.4 mm; the tables in docs/results.md were measured with 0.1)")
     p.add_argument("--quick", action="store_true", help="short windows and few tracks (a smoke test)")
     a = p.parse_args(argv)
     _cli.check(p, a)
@@ -43,7 +43,7 @@ def main(argv=None):
         "truncated (2 ms)": (design.truncated_gradient, {"horizon_s": 0.002}, n),
         "truncated (10 ms)": (design.truncated_gradient, {"horizon_s": 0.010}, n),
         "smoothed (sigma 0.2, 4 directions)": (design.smoothed_gradient, {"sigma": 0.2, "directions": 4}, n),
-        "finite difference (h 0.1)": (design.fd_gradient, {"h": a.h}, n),
+        f"finite difference (h {a.h})": (design.fd_gradient, {"h": a.h}, n),
     }
     rows = []
     for g in a.gaps_mm:

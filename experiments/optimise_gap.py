@@ -10,7 +10,9 @@ sweep's minimum.
    errors, sign where the slope is significant), on tracks independent of the sweep's
    (`validation`) and on the sweep's own tracks (`validation_common_tracks`).
 3. Optimiser: optax Adam with clipping and box projection, from --start-mm, with progress per
-   iteration; its cost is kept to at most half the sweep's, counted in simulated windows.
+   iteration, on fresh tracks at every iteration (seeds after the sweep's and the validation's, so
+   its answer is independent of the sweep it is checked against); its cost is kept to at most half
+   the sweep's, counted in simulated windows.
 
 Writes optimise.json and figures (the sweep with its bands and the optimiser's path; objective and
 design against iteration; the estimator against the finite-difference slopes) to --out.
@@ -38,7 +40,7 @@ def main(argv=None):
                    help="gradient estimator (default %(default)s: the lowest variance per cost of the unbiased "
                         "ones, docs/results.md)")
     p.add_argument("--start-mm", type=float, default=2.8, help="starting gap [mm] (default %(default)s)")
-    p.add_argument("--iterations", type=int, default=8, help="optimiser iterations (default %(default)s)")
+    p.add_argument("--iterations", type=int, default=12, help="optimiser iterations (default %(default)s)")
     p.add_argument("--seed", type=int, default=1000, help="first track seed (default %(default)s)")
     p.add_argument("--after-wear", action="store_true",
                    help="design after wear: every window's gap is g0 + h(s) at the window's place in the run "
@@ -137,9 +139,14 @@ def main(argv=None):
     if a.random_search:
         opt_tracks = rs_tracks
         directions = max(1, budget // (a.iterations * 2 * opt_tracks)) if a.estimator == "smoothed" else 1
-    opt_seeds = seeds[:opt_tracks] if opt_tracks <= n_tracks else np.arange(a.seed, a.seed + opt_tracks)
+    if a.random_search:  # one set of tracks, shared with the random designs it is compared with
+        opt_seeds = seeds[:opt_tracks] if opt_tracks <= n_tracks else np.arange(a.seed, a.seed + opt_tracks)
+    else:  # fresh tracks at every iteration
+        opt_seeds = np.arange(a.seed + 2 * n_tracks, a.seed + 2 * n_tracks + a.iterations * opt_tracks
+                              ).reshape(a.iterations, opt_tracks)
     u0 = space.start(case, gap_m=a.start_mm * 1e-3)
-    log(f"[optimise_gap] optimiser: {a.estimator}, {a.iterations} iterations x {len(opt_seeds)} tracks"
+    log(f"[optimise_gap] optimiser: {a.estimator}, {a.iterations} iterations x {opt_tracks} tracks"
+        + (" (the same at every iteration)" if a.random_search else " (fresh at every iteration)")
         + (f" x {directions} directions" if a.estimator == "smoothed" else "")
         + f" (budget {budget} windows), start " + ", ".join(f"{n} = {v:.4g}" for n, v in
                                                              zip(space.names, np.asarray(space.to_si(u0)))))

@@ -155,8 +155,12 @@ class Estimate(eqx.Module):
     name: str = eqx.field(static=True)
 
 
-def fd_gradient(case, space, u, seeds, h=0.1, window=Window(), scheme=None, tracks=None):
-    """Central finite differences of the ensemble mean, common tracks: (J(u + h e_i) - J(u - h e_i)) / 2h."""
+def fd_gradient(case, space, u, seeds, h=0.2, window=Window(), scheme=None, tracks=None):
+    """Central finite differences of the ensemble mean, common tracks: (J(u + h e_i) - J(u - h e_i)) / 2h.
+
+    h = 0.2 (0.4 mm of gap): the windows at u +- h decorrelate on every track (chaos), so the
+    per-track difference has a spread that does not shrink with h and the SE falls as 1/h; the mean
+    curve is smooth on the scale of 0.4 mm (docs/results.md, gap design), so the bias stays small."""
     t = time.perf_counter()
     u = np.asarray(u, dtype=float)
     k = u.size
@@ -269,7 +273,9 @@ def project(u):
     return optax.projections.projection_box(jnp.asarray(u), 0.0, 1.0)
 
 
-def _check_settings(u0, iterations, learning_rate, clip):
+def _check_settings(u0, iterations, learning_rate, clip, b1=0.5):
+    if not 0.0 <= b1 < 1.0:
+        raise ValueError(f"minimise: b1 = {b1}; expected Adam's first-moment decay in [0, 1)")
     if not (isinstance(iterations, (int, np.integer)) and iterations >= 1):
         raise ValueError(f"minimise: iterations = {iterations}; expected an integer >= 1")
     for name, v in (("learning_rate", learning_rate), ("clip", clip)):
@@ -280,16 +286,18 @@ def _check_settings(u0, iterations, learning_rate, clip):
         raise ValueError(f"minimise: u0 = {u0.tolist()}; expected a finite 1-D point of the unit box")
 
 
-def minimise(estimate, u0, iterations=8, learning_rate=0.15, clip=1.0, callback=None):
+def minimise(estimate, u0, iterations=12, learning_rate=0.15, clip=1.0, callback=None, b1=0.5):
     """Projected optax minimisation on the unit box: clip the gradient norm, Adam step, project.
 
     The learning rate follows a cosine decay from learning_rate to a tenth of it over the
-    iterations (noisy gradients: large early steps, settled late iterates).
+    iterations (noisy gradients: large early steps, settled late iterates). Adam's first-moment
+    decay b1 is 0.5, not optax's 0.9: with few iterations the long memory carries the iterate past
+    the minimum it has just reached (docs/results.md, gap design).
     estimate(u, iteration) -> (gradient (k,), info); callback(iteration, u, info) is called
     before each step. Returns the final u."""
-    _check_settings(u0, iterations, learning_rate, clip)
+    _check_settings(u0, iterations, learning_rate, clip, b1)
     schedule = optax.cosine_decay_schedule(learning_rate, iterations, alpha=0.1)
-    opt = optax.chain(optax.clip_by_global_norm(clip), optax.adam(schedule))
+    opt = optax.chain(optax.clip_by_global_norm(clip), optax.adam(schedule, b1=b1))
     u = project(jnp.asarray(u0, dtype=jnp.float64))
     state = opt.init(u)
     for it in range(iterations):
@@ -301,28 +309,36 @@ def minimise(estimate, u0, iterations=8, learning_rate=0.15, clip=1.0, callback=
     return np.asarray(u)
 
 
-def optimise(case, space, u0, seeds, estimator="finite_difference", iterations=8, learning_rate=0.15, clip=1.0,
+def optimise(case, space, u0, seeds, estimator="finite_difference", iterations=12, learning_rate=0.15, clip=1.0,
              window=Window(), scheme=None, log=print, **estimator_kw):
     """Minimise the expected window RMS over the box with `minimise` and a gradient estimator.
 
-    The same track seeds at every iteration (common random numbers: the optimiser minimises the
-    sample-average objective over those tracks). Returns a list of per-iteration records (the design
-    in SI and unit coordinates, objective and its standard error [g], gradient and its standard error)."""
+    seeds: 1-D, the same track seeds at every iteration (common random numbers: the optimiser
+    minimises the sample-average objective over those tracks); or 2-D (iterations, tracks), fresh
+    tracks at each iteration (stochastic approximation: the iterates average the track noise instead
+    of settling on one sample's minimum). Returns a list of per-iteration records (the design in SI
+    and unit coordinates, objective and its standard error [g], gradient and its standard error)."""
     if estimator not in ESTIMATORS:
         raise ValueError(f"optimise: estimator {estimator!r}; expected one of {sorted(ESTIMATORS)}")
     if np.shape(u0) != (len(space.names),):
         raise ValueError(f"optimise: u0 has shape {np.shape(u0)}; expected ({len(space.names)},), one unit "
                          f"coordinate per design variable {space.names}")
     _check_settings(u0, iterations, learning_rate, clip)
+    seeds = np.asarray(seeds)
+    if seeds.ndim == 2 and seeds.shape[0] != iterations or seeds.ndim not in (1, 2):
+        raise ValueError(f"optimise: seeds of shape {seeds.shape}; expected (tracks,) or (iterations = {iterations}, "
+                         "tracks)")
+    rows = seeds if seeds.ndim == 2 else seeds[None]
+    tracks = [montecarlo.window_tracks(case, window, r) for r in rows]
     est_fn = ESTIMATORS[estimator]
-    tracks = montecarlo.window_tracks(case, window, np.atleast_1d(seeds))
     history = []
 
     def estimate(u, it):
         kw = dict(estimator_kw)
         if estimator == "smoothed":
             kw.setdefault("key", it)
-        est = est_fn(case, space, u, seeds, window=window, scheme=scheme, tracks=tracks, **kw)
+        i = it if seeds.ndim == 2 else 0
+        est = est_fn(case, space, u, rows[i], window=window, scheme=scheme, tracks=tracks[i], **kw)
         return est.grad, est
 
     def record(it, u, est):

@@ -107,3 +107,16 @@ def test_optimise_refuses_bad_settings_before_any_compile(paper_case, kw, messag
     u0 = args.pop("u0")
     with pytest.raises(ValueError, match=message):
         design.optimise(paper_case, sp, u0, [1, 2], **args)
+
+
+def test_optimise_takes_fresh_tracks_per_iteration(release_case):
+    sp = design.Space.build(("damping",))
+    window = montecarlo.Window(duration_s=0.01, settle_s=0.005)
+    with pytest.raises(ValueError, match=r"seeds of shape \(3, 2\); expected \(tracks,\) or \(iterations = 2"):
+        design.optimise(release_case, sp, [0.5], np.arange(6).reshape(3, 2), iterations=2, log=lambda m: None)
+    seeds = np.array([[31, 32], [33, 34]])
+    hist = design.optimise(release_case, sp, [0.5], seeds, iterations=2, window=window, log=lambda m: None)
+    for it, row in enumerate(seeds):  # each iteration's estimate is the estimator's on its own tracks
+        est = design.fd_gradient(release_case, sp, np.array(hist[it]["u"]), row, window=window)
+        assert hist[it]["grad"] == est.grad.tolist() and hist[it]["objective_g"] == est.objective_g
+    assert hist[0]["objective_g"] != hist[1]["objective_g"]

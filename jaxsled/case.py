@@ -64,6 +64,37 @@ class Slippers(eqx.Module):
         return self.xi_m.shape[-1]
 
 
+class SlipperMount(eqx.Module):
+    """Compliant slippers (a model option, off by default: slippers rigid on the body, as in the paper).
+
+    Each slipper is a mass mass_kg [kg] on a spring-damper mount (stiffness_N_per_m [N/m],
+    damping_N_s_per_m [N s/m]) to its body point, moving vertically only; the rail contact acts on
+    the slipper and the mount force on the body. The state then carries each slipper's deflection
+    above its body point [m] and its rate [m/s] (`dynamics.state_size`). The body keeps the case's
+    mass less the slippers'. accelerometer: "slipper" (on the slipper mass, default) or "body" (on
+    the body at the front slipper's point). Values are shared by all slippers and traceable.
+    """
+
+    mass_kg: float
+    stiffness_N_per_m: float
+    damping_N_s_per_m: float
+    accelerometer: str = eqx.field(static=True, default="slipper")
+
+    def __check_init__(self):
+        if self.accelerometer not in ("slipper", "body"):
+            raise ValueError(f"SlipperMount.accelerometer = {self.accelerometer!r}; expected 'slipper' or 'body'")
+        for name in ("mass_kg", "stiffness_N_per_m", "damping_N_s_per_m"):
+            v = getattr(self, name)
+            if isinstance(v, (int, float)) and not (np.isfinite(v) and (v > 0 or (v == 0 and name[0] == "d"))):
+                raise ValueError(f"SlipperMount.{name} = {v}; expected a finite value " +
+                                 (">= 0" if name[0] == "d" else "> 0"))
+
+    @property
+    def frequency_hz(self):
+        """Natural frequency [Hz] of the slipper on its mount, sqrt(k / m) / 2 pi."""
+        return float(np.sqrt(self.stiffness_N_per_m / self.mass_kg) / (2 * np.pi))
+
+
 class WearProfile(eqx.Module):
     """Slipper wear height h(s) [m] against sliding distance s [m]; the worn gap is gap_m + h(s)."""
 
@@ -105,10 +136,19 @@ class Case(eqx.Module):
     t_end_s: float = 9.475
     spectrum: TrackSpectrum | BandSpectrum | None = None
     aero_fluctuation: AeroFluctuation | None = None
+    mount: SlipperMount | None = None
     name: str = eqx.field(static=True, default="case")
 
     def __check_init__(self):
         require_float64(f"case {self.name!r}")
+        ys = self.loads.mass_properties.ys
+        if self.mount is not None and isinstance(self.mount.mass_kg, (int, float)) and not isinstance(
+                ys, jax.core.Tracer):
+            m_min = float(np.min(np.asarray(ys)[:, 0]))
+            if self.mount.mass_kg * self.slippers.count >= 0.5 * m_min:
+                raise ValueError(f"case {self.name!r}: mount.mass_kg = {self.mount.mass_kg} for "
+                                 f"{self.slippers.count} slippers; expected the slippers below half the sled's "
+                                 f"smallest mass {m_min:.1f} kg")
 
     def with_gap(self, gap_m):
         """The same case with every slipper's gap set to gap_m [m] (scalar or one per slipper; traceable).
@@ -122,7 +162,7 @@ class Case(eqx.Module):
 CASE_KEYS = {  # key: (required, type) of case.json; nested objects are checked by their own readers
     "name": (False, str), "description": (False, str), "t_end_s": (True, float), "sound_speed_m_s": (False, float),
     "friction_v_reg_m_s": (False, float), "friction": (True, dict), "slippers": (True, dict), "track": (True, dict),
-    "aero_fluctuation": (False, dict), "thrust_levels_N": (False, list), "provenance": (False, str),
+    "aero_fluctuation": (False, dict), "mount": (False, dict), "thrust_levels_N": (False, list), "provenance": (False, str),
 }
 SLIPPER_KEYS = ("xi_m", "eta_m", "gap_m", "stiffness_N_per_m_e", "exponent", "damping_N_s_per_m", "dmax_m", "area_m2")
 TRACK_GRID_KEYS = ("length_m", "ds_m", "seed", "x0_m")
@@ -131,6 +171,7 @@ SPECTRUM_KEYS = ("family", "scale", "wavelength_min_m", "wavelength_max_m", "sho
 BAND_KEYS = ("family", "edges_m", "scales")
 FRICTION_KEYS = {"constant": ("law", "mu"), "pv": ("law", "a1", "b1", "a2", "b2")}
 AERO_FLUCTUATION_KEYS = ("area_m2", "xi_m", "wavelength_m", "octaves", "air_density_kg_m3")
+MOUNT_KEYS = ("mass_kg", "stiffness_N_per_m", "damping_N_s_per_m", "accelerometer")
 
 
 def _check_keys(where, spec, allowed, required=()):
@@ -244,6 +285,12 @@ def load_case(name_or_folder="dang2022", seed=None, track=None):
             _check_keys(f"{path}: aero_fluctuation", fl, AERO_FLUCTUATION_KEYS,
                         required=("area_m2", "xi_m", "wavelength_m"))
             fluct = AeroFluctuation(**{k: _number(f"{path}: aero_fluctuation.{k}", v) for k, v in fl.items()})
+        mt = spec.get("mount")
+        mount = None
+        if mt is not None:
+            _check_keys(f"{path}: mount", mt, MOUNT_KEYS, required=MOUNT_KEYS[:3])
+            mount = SlipperMount(**{k: (v if k == "accelerometer" else _number(f"{path}: mount.{k}", v))
+                                    for k, v in mt.items()})
         friction = _friction_from(spec["friction"], f"{path}: friction")
         if track is None:
             s = tr.get("seed", 0) if seed is None else seed
@@ -262,7 +309,7 @@ def load_case(name_or_folder="dang2022", seed=None, track=None):
     loads = load_loads(folder, _number("sound_speed_m_s", spec.get("sound_speed_m_s", 340.3)))
     return Case(slippers=slippers, loads=loads, track=track, friction=friction,
                 friction_v_reg_m_s=float(spec.get("friction_v_reg_m_s", 0.01)), t_end_s=float(spec["t_end_s"]),
-                spectrum=spectrum, aero_fluctuation=fluct, name=str(spec.get("name", folder.name)))
+                spectrum=spectrum, aero_fluctuation=fluct, mount=mount, name=str(spec.get("name", folder.name)))
 
 
 def save_case(case, folder, template=None, description=None, provenance=None):
@@ -290,6 +337,10 @@ def save_case(case, folder, template=None, description=None, provenance=None):
     if case.aero_fluctuation is not None:
         fl = case.aero_fluctuation
         spec["aero_fluctuation"] = {k: float(getattr(fl, k)) for k in AERO_FLUCTUATION_KEYS}
+    spec.pop("mount", None)
+    if case.mount is not None:
+        spec["mount"] = {k: (case.mount.accelerometer if k == "accelerometer" else float(getattr(case.mount, k)))
+                         for k in MOUNT_KEYS}
     spec.pop("thrust_levels_N", None)
     spec["t_end_s"] = float(case.t_end_s)
     spec["sound_speed_m_s"] = float(case.loads.sound_speed_m_s)

@@ -423,12 +423,17 @@ def load_parameters(path):
 
 
 DEFAULT_FLUCTUATION = dict(area_m2=1e-3, xi_m=2.8, wavelength_m=20.0)  # where a search that adds it starts
+# compliant slippers where a search that adds them starts: 10 kg on a 1 kHz mount, 20 % of critical damping
+DEFAULT_MOUNT = dict(mass_kg=10.0, stiffness_N_per_m=10.0 * (2 * np.pi * 1000.0) ** 2,
+                     damping_N_s_per_m=0.4 * 10.0 * 2 * np.pi * 1000.0, accelerometer="body")
 
 
 def prepare_case(case, parameters):
     """The case in the form the parameters need: band levels for `spectrum.scales` paths (the case's
     spectrum converted with track.band_equivalent) and an aero fluctuation (DEFAULT_FLUCTUATION) for
-    `aero_fluctuation.*` paths; then every path is checked against it."""
+    `aero_fluctuation.*` paths and compliant slippers (DEFAULT_MOUNT) for `mount.*` paths; then every
+    path is checked against it."""
+    from .case import SlipperMount
     from .loads import AeroFluctuation
     from .track import BandSpectrum, band_equivalent
 
@@ -438,6 +443,8 @@ def prepare_case(case, parameters):
     if any(p.startswith("aero_fluctuation.") for p in paths) and case.aero_fluctuation is None:
         case = eqx.tree_at(lambda c: c.aero_fluctuation, case, AeroFluctuation(**DEFAULT_FLUCTUATION),
                            is_leaf=lambda x: x is None)
+    if any(p.startswith("mount.") for p in paths) and case.mount is None:
+        case = eqx.tree_at(lambda c: c.mount, case, SlipperMount(**DEFAULT_MOUNT), is_leaf=lambda x: x is None)
     params.check_paths(case, paths)
     for p in parameters:
         v = np.asarray(params.get(case, p.path))

@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import dynamics
-from .dynamics import POSITION_SLOTS, STATE_SIZE, VELOCITY_SLOTS
+from .dynamics import slots, state_size
 
 
 class SimulationError(RuntimeError):
@@ -76,10 +76,11 @@ class SymplecticEuler(AbstractFixedStep):
 
     One vector-field evaluation per step; first order; symplectic for conservative forces.
     Slots not listed as positions (velocities, accumulators) take an explicit Euler update.
+    The slots default to the state layout of `dynamics.slots` for the state's size.
     """
 
-    position_slots: tuple[int, ...] = eqx.field(static=True, default=POSITION_SLOTS)
-    velocity_slots: tuple[int, ...] = eqx.field(static=True, default=VELOCITY_SLOTS)
+    position_slots: tuple[int, ...] | None = eqx.field(static=True, default=None)
+    velocity_slots: tuple[int, ...] | None = eqx.field(static=True, default=None)
 
     def order(self, terms):
         return 1
@@ -87,7 +88,8 @@ class SymplecticEuler(AbstractFixedStep):
     def advance(self, f, t0, t1, y0):
         dt = t1 - t0
         d = f(t0, y0)
-        pos, vel = jnp.array(self.position_slots), jnp.array(self.velocity_slots)
+        pos, vel = slots(y0.shape[0]) if self.position_slots is None else (self.position_slots, self.velocity_slots)
+        pos, vel = jnp.array(pos), jnp.array(vel)
         # q1 = q0 + dt v1 = q0 + dt (v0 + dt a0)
         return (y0 + dt * d).at[pos].add(dt * dt * d[vel])
 
@@ -258,8 +260,8 @@ def simulate(case, t0_s=0.0, t1_s=None, y0=None, scheme=None, save=None, adjoint
     if not (math.isfinite(t0_s) and math.isfinite(t1_s) and t1_s > t0_s):
         raise ValueError(f"simulate: t0_s = {t0_s}, t1_s = {t1_s}; expected finite times with t1_s > t0_s")
     y0 = dynamics.rest_state(case) if y0 is None else jnp.asarray(y0, dtype=jnp.float64)
-    if y0.shape != (STATE_SIZE,):
-        raise ValueError(f"simulate: y0 has shape {y0.shape}; expected ({STATE_SIZE},)")
+    if y0.shape != (state_size(case),):
+        raise ValueError(f"simulate: y0 has shape {y0.shape}; expected ({state_size(case)},)")
     n = scheme.max_steps(t1_s - t0_s) if max_steps is None else int(max_steps)
     if max_steps is None and not isinstance(save, SaveSteps):
         n = bucket_steps(n)  # spans of similar length share one compiled solve

@@ -1,3 +1,5 @@
+import dataclasses
+
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
@@ -24,11 +26,23 @@ def test_free_flight_is_ballistic():
 def _energy(case, y):
     sl = case.slippers
     m, J = case.loads.mass_and_inertia(0.0)
-    _, _, z, _, _, _ = dynamics.slipper_kinematics(y, case)
+    _, _, z, z_dot, rx, _ = dynamics.slipper_kinematics(y, case)
     e = sl.exponent
     pot = lambda d: jnp.where(d > 0, sl.stiffness * jnp.where(d > 0, d, 0.0) ** (e + 1) / (e + 1), 0.0)
-    elastic = jnp.sum(pot(-z) + pot(z - sl.gap_m))
-    return 0.5 * m * (y[1] ** 2 + y[3] ** 2) + 0.5 * J * y[5] ** 2 + m * case.gravity_m_s2 * y[2] + elastic
+    if case.mount is None:
+        elastic = jnp.sum(pot(-z) + pot(z - sl.gap_m))
+        return 0.5 * m * (y[1] ** 2 + y[3] ** 2) + 0.5 * J * y[5] ** 2 + m * case.gravity_m_s2 * y[2] + elastic
+    # compliant slippers: heave of the body (m - n m_s) and of each slipper, mount springs, contact springs
+    mt, n = case.mount, sl.count
+    d, dv = y[7:7 + n], y[7 + n:]
+    mb = m - n * mt.mass_kg
+    v_slip = y[3] + y[5] * rx + dv  # each slipper's vertical speed (pitch small, flat rail)
+    z = z + d
+    elastic = jnp.sum(pot(-z) + pot(z - sl.gap_m)) + 0.5 * mt.stiffness_N_per_m * jnp.sum(d**2)
+    g = case.gravity_m_s2
+    y_slip = y[2] + rx * y[4] + d  # small pitch: the slippers' heights above their rest
+    return (0.5 * m * y[1] ** 2 + 0.5 * mb * y[3] ** 2 + 0.5 * J * y[5] ** 2 + 0.5 * mt.mass_kg * jnp.sum(v_slip**2)
+            + mb * g * y[2] + mt.mass_kg * g * jnp.sum(y_slip) + elastic)
 
 
 def test_energy_conserved_without_damping_and_friction():
@@ -41,6 +55,44 @@ def test_energy_conserved_without_damping_and_friction():
     # the run did hit the rail: otherwise this test says nothing
     out = analysis.step_outputs(sol, case)
     assert np.max(np.abs(out["normal_N"])) > 1e3
+
+
+def test_energy_conserved_with_compliant_slippers():
+    from jaxsled.case import SlipperMount
+
+    case = eqx.tree_at(lambda c: c.mount, make_case(c=0.0, mu=0.0), SlipperMount(8.0, 8.0 * (2 * np.pi * 400) ** 2, 0.0),
+                       is_leaf=lambda x: x is None)
+    y0 = jnp.concatenate([jnp.array([0.0, 0.0, 2e-4, -0.3, 0.0, 0.0, 0.0]), jnp.array([1e-5, 0.0, -1e-5]),
+                          jnp.zeros(3)])  # a drop without pitch (the energy above holds for small pitch)
+    assert dynamics.state_size(case) == 13
+    sol = jaxsled.simulate(case, 0.0, 0.03, y0=y0, scheme=solve.rk4(5e-7))
+    e = np.array([float(_energy(case, y)) for y in np.asarray(sol.ys)[::500]])
+    scale = 0.5 * 600.0 * 0.3**2
+    assert np.max(np.abs(e - e[0])) / scale < 1e-4
+    out = analysis.step_outputs(sol, case)
+    assert np.max(np.abs(out["normal_N"])) > 1e3  # it hit the rail
+    assert np.max(np.abs(np.asarray(sol.ys)[:, 7:10])) > 2e-5  # and the mounts worked
+
+
+def test_compliant_slippers_rest_in_equilibrium():
+    from jaxsled.case import SlipperMount
+
+    mount = SlipperMount(5.0, 5.0 * (2 * np.pi * 800) ** 2, 200.0, accelerometer="body")
+    for m in (None, mount):  # on a flat rail both models start in static equilibrium
+        case = eqx.tree_at(lambda c: c.mount, make_case(xi_m=(1.8, -1.8)), m, is_leaf=lambda x: x is None)
+        y0 = dynamics.rest_state(case)
+        d, out = dynamics.evaluate(0.0, y0, case)
+        assert y0.shape == (dynamics.state_size(case),)
+        assert np.max(np.abs(np.asarray(d)[[1, 3, 5]])) < 1e-6 * G_M_S2  # body at rest
+        if m is not None:
+            assert np.max(np.abs(np.asarray(d)[9:])) < 1e-6 * G_M_S2  # slippers at rest on their mounts
+            assert np.allclose(np.asarray(y0)[7:9], (600.0 * G_M_S2 / 2 - 5.0 * G_M_S2) / mount.stiffness_N_per_m)
+    with pytest.raises(ValueError, match="accelerometer = 'wing'"):
+        SlipperMount(5.0, 1e8, 0.0, accelerometer="wing")
+    with pytest.raises(ValueError, match="mass_kg = -1.0"):
+        SlipperMount(-1.0, 1e8, 0.0)
+    with pytest.raises(ValueError, match="below half the sled's smallest mass"):
+        dataclasses.replace(make_case(), mount=SlipperMount(150.0, 1e8, 0.0))
 
 
 def _contact_case_and_state():

@@ -94,38 +94,20 @@ def main(argv=None):
     sweep_windows = int(sweep.values_g.size)
 
     # 2. the estimator against the sweep's central finite-difference slopes (per unit of u = (gap - 1 mm) / 2 mm)
-    gap_space = design.Space.build(("gap_m",))
-    du = gap_space.to_unit(gaps_mm[2:] * 1e-3) - gap_space.to_unit(gaps_mm[:-2] * 1e-3)
-    fd_per_track = (sweep.values_g[2:] - sweep.values_g[:-2]) / du[:, None]
-    fd_slope, fd_se = stats.mean_and_se(fd_per_track, axis=1)
+    _, fd_slope, fd_se = design.sweep_slopes(gaps_mm, sweep.values_g)
     log(f"[optimise_gap] validating the {a.estimator} estimator at {n_gaps - 2} interior gaps")
-    est_fn = design.ESTIMATORS[a.estimator]
 
     def validate(val_seeds, val_tracks, note):
-        """The estimator at the interior sweep gaps on the given tracks against the sweep's slopes."""
-        ests = [est_fn(case, gap_space, gap_space.to_unit([g * 1e-3]), val_seeds, window=window, tracks=val_tracks)
-                for g in gaps_mm[1:-1]]
-        eg, ese = np.array([e.grad[0] for e in ests]), np.array([e.se[0] for e in ests])
-        gap_z = np.abs(eg - fd_slope) / np.sqrt(ese**2 + fd_se**2)
-        agree_sum = np.abs(eg - fd_slope) <= ese + fd_se  # "combined" read as the sum of the two SEs
-        significant = np.abs(fd_slope) > 2 * fd_se
-        sign_ok = bool(np.all(np.sign(eg[significant]) == np.sign(fd_slope[significant])))
-        log(f"[optimise_gap]   {note}: within 1 (2) combined SE at {np.sum(gap_z <= 1)} ({np.sum(gap_z <= 2)})/"
-            f"{gap_z.size} gaps, within the sum of the SEs at {agree_sum.sum()}/{gap_z.size}; largest "
-            f"{gap_z.max():.2f} SE; {significant.sum()} significant FD slopes, signs {'agree' if sign_ok else 'DISAGREE'}")
-        return dict(gaps_mm=gaps_mm[1:-1].tolist(), fd_slope_g_per_u=fd_slope.tolist(), fd_se=fd_se.tolist(),
-                    estimator_g_per_u=eg.tolist(), estimator_se=ese.tolist(), difference_in_combined_se=gap_z.tolist(),
-                    agree=(gap_z <= 1).tolist(), agree_fraction=float(np.mean(gap_z <= 1)),
-                    agree_2se_fraction=float(np.mean(gap_z <= 2)), agree_sum_se_fraction=float(agree_sum.mean()),
-                    agree_note=note + "; agree: |difference| <= sqrt(SE_est^2 + SE_fd^2); agree_2se: twice that; "
-                                      "agree_sum_se: <= SE_est + SE_fd",
-                    estimator_seeds=[int(val_seeds[0]), int(val_seeds[-1])], fd_significant=significant.tolist(),
-                    sign_agrees_where_significant=sign_ok, windows_per_estimate=int(ests[0].windows),
-                    unit="g per unit of u, u = (gap - 1 mm) / 2 mm")
+        v = design.validate_estimator(a.estimator, case, gaps_mm[1:-1], fd_slope, fd_se, val_seeds, val_tracks,
+                                      window, note)
+        z = np.array(v["difference_in_combined_se"])
+        log(f"[optimise_gap]   {note}: within 1 (2) combined SE at {np.sum(z <= 1)} ({np.sum(z <= 2)})/{z.size} gaps, "
+            f"within the sum of the SEs at {round(v['agree_sum_se_fraction'] * z.size)}/{z.size}; largest "
+            f"{z.max():.2f} SE; {sum(v['fd_significant'])} significant FD slopes, signs "
+            f"{'agree' if v['sign_agrees_where_significant'] else 'DISAGREE'}")
+        return v
 
-    # independent tracks: the quadrature sum is then the SE of the difference; the sweep's own tracks
-    # (common random numbers) correlate the two, and the quadrature sum overstates that SE
-    val_seeds = seeds + n_tracks
+    val_seeds = seeds + n_tracks  # independent tracks, then the sweep's own
     validation = validate(val_seeds, montecarlo.window_tracks(case, window, val_seeds), "independent tracks")
     validation_common = validate(seeds, tracks, "the sweep's tracks")
     eg, ese = np.array(validation["estimator_g_per_u"]), np.array(validation["estimator_se"])

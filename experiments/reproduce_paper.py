@@ -8,7 +8,13 @@ statistics such as the RMS a_y in one speed window scatter by tens of per cent b
 seeds; --ensemble N adds whole runs on seeds 0..N-1 and reports each target's median and range
 (default 8 on a whole run: the built-in case is calibrated to these medians).
 
-    python -m experiments.reproduce_paper [--out DIR] [--seed N] [--quick] [--ensemble N]
+--test-data FILE.csv: a measured run (radar displacement and/or velocity, front-slipper a_y; format
+in jaxsled.testdata): the same statistics from the test and from the main run, an error table
+(test_data_comparison.md / .json), the test's RMS by speed on the Fig. 24 figure and the test's
+spectrogram (test_data_spectrogram.png). The file is checked before anything is computed. An
+example (synthetic, made from a simulation) is jaxsled/data/test_data/synthetic_dang2022.csv.
+
+    python -m experiments.reproduce_paper [--out DIR] [--seed N] [--quick] [--ensemble N] [--test-data FILE]
 """
 
 from __future__ import annotations
@@ -28,11 +34,22 @@ def main(argv=None):
                    help="also run whole runs on track seeds 0..N-1 and report medians and ranges "
                         "(default 8; 0 with --quick)")
     p.add_argument("--scheme", default=None, help="solver scheme name: rk4, symplectic_euler (default: the package default)")
+    p.add_argument("--test-data", default=None, metavar="FILE.csv",
+                   help="a measured run to compare with (t_s, x_m and/or vx_m_s, ay_front_g or ay_front_m_s2)")
     a = p.parse_args(argv)
     _cli.check(p, a)
     a.ensemble = (0 if a.quick else 8) if a.ensemble is None else a.ensemble
     if a.ensemble == 1 or a.ensemble < 0:
         p.error(f"--ensemble {a.ensemble}: expected 0 (none) or at least 2 seeds")
+    series = None
+    if a.test_data is not None:
+        from jaxsled import testdata
+
+        try:
+            series = testdata.load_test_data(a.test_data)
+        except ValueError as err:
+            p.error(f"--test-data: {err}")
+        print(f"[reproduce_paper] test data: {series}", flush=True)
     _cli.start()
 
     import numpy as np
@@ -102,9 +119,12 @@ def main(argv=None):
         "fig21_displacement_velocity.png": plots.fig21(ts, ys, paper),
         "fig22_pitch.png": plots.fig22([(ts, ys[:, 4], "jaxsled")]),
         "fig23_ay_front.png": plots.fig23(ts, out["ay_front_m_s2"]),
-        "fig24_rms_vs_velocity.png": plots.fig24(v_centres, rms_g, label=f"track seed {seed_label}", band=band),
+        "fig24_rms_vs_velocity.png": plots.fig24(v_centres, rms_g, label=f"track seed {seed_label}", band=band,
+                                                 runs=() if series is None else test_runs(series)),
         "fig26_spectrogram.png": plots.fig26(ts, out["ay_front_m_s2"]),
     }
+    if series is not None:
+        summary["test_data"] = compare_test_data(a, series, summary_run, sol, figs)
     for name, fig in figs.items():
         fig.savefig(a.out / name, dpi=110)
     summary["wall_s"] = time.perf_counter() - wall0
@@ -120,6 +140,37 @@ def main(argv=None):
     print(f"[reproduce_paper] max a_y front {summary['max_abs_ay_front_g']:.1f} g; wrote {a.out}/ in "
           f"{summary['wall_s']:.1f} s", flush=True)
     return summary
+
+
+def test_runs(series):
+    """The test's RMS by speed as a further Fig. 24 curve (empty when it has no accelerometer)."""
+    import numpy as np
+
+    from jaxsled import testdata
+
+    r = testdata.rms_by_speed_g(series)
+    return ((r, "test data"),) if np.isfinite(r).any() else ()
+
+
+def compare_test_data(a, series, summary_run, sol, figs):
+    """The error table of the main run against the test data, written as markdown; returns it for summary.json."""
+    import numpy as np
+
+    from jaxsled import plots, records, testdata
+
+    meas, meas_v = testdata.statistics(series)
+    sim, sim_v = testdata.simulation_statistics(summary_run, sol)
+    rows = testdata.error_table(meas, sim)
+    md = testdata.error_markdown(rows, meas_v, sim_v, a.test_data)
+    records.atomic_write_text(a.out / "test_data_comparison.md", md)
+    if series.ay_front_m_s2 is not None:
+        rate = 1.0 / float(np.median(np.diff(series.t_s)))
+        figs["test_data_spectrogram.png"] = plots.fig26(series.t_s, series.ay_front_m_s2, fmax_hz=min(2000.0, rate / 2),
+                                                        fs_hz=rate)
+    print(md, flush=True)
+    return dict(file=str(a.test_data), derived=series.derived, samples=int(series.t_s.size), rows=rows,
+                rms_by_speed_test_g=meas_v.tolist(), rms_by_speed_simulation_g=sim_v.tolist(),
+                speeds_m_s=testdata.SPEED_CENTRES_M_S.tolist())
 
 
 if __name__ == "__main__":

@@ -83,11 +83,7 @@ class SlipperMount(eqx.Module):
     def __check_init__(self):
         if self.accelerometer not in ("slipper", "body"):
             raise ValueError(f"SlipperMount.accelerometer = {self.accelerometer!r}; expected 'slipper' or 'body'")
-        for name in ("mass_kg", "stiffness_N_per_m", "damping_N_s_per_m"):
-            v = getattr(self, name)
-            if isinstance(v, (int, float)) and not (np.isfinite(v) and (v > 0 or (v == 0 and name[0] == "d"))):
-                raise ValueError(f"SlipperMount.{name} = {v}; expected a finite value " +
-                                 (">= 0" if name[0] == "d" else "> 0"))
+        validate.concrete_fields(self, positive=("mass_kg", "stiffness_N_per_m"), nonnegative=("damping_N_s_per_m",))
 
     @property
     def frequency_hz(self):
@@ -174,22 +170,6 @@ AERO_FLUCTUATION_KEYS = ("area_m2", "xi_m", "wavelength_m", "octaves", "air_dens
 MOUNT_KEYS = ("mass_kg", "stiffness_N_per_m", "damping_N_s_per_m", "accelerometer")
 
 
-def _check_keys(where, spec, allowed, required=()):
-    """Strict keys: an unknown key is an error with a did-you-mean; so is a missing required one."""
-    import difflib
-
-    if not isinstance(spec, dict):
-        raise ValueError(f"{where}: {type(spec).__name__} {spec!r}; expected a JSON object")
-    for k in spec:
-        if k not in allowed:
-            near = difflib.get_close_matches(k, allowed, n=1)
-            hint = f"; did you mean {near[0]!r}?" if near else ""
-            raise ValueError(f"{where}: unknown key {k!r}{hint} (expected some of {sorted(allowed)})")
-    missing = [k for k in required if k not in spec]
-    if missing:
-        raise ValueError(f"{where}: missing {missing}")
-
-
 def _number(where, v):
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ValueError(f"{where} = {v!r}; expected a number")
@@ -205,7 +185,7 @@ def _friction_from(spec, where="friction"):
     law = spec.get("law", "constant") if isinstance(spec, dict) else None
     if law not in FRICTION_KEYS:
         raise ValueError(f"{where}.law = {law!r}; expected 'constant' or 'pv'")
-    _check_keys(where, spec, FRICTION_KEYS[law], required=("mu",) if law == "constant" else ())
+    validate.check_keys(where, spec, FRICTION_KEYS[law], required=("mu",) if law == "constant" else ())
     if law == "constant":
         return ConstantFriction(_number(f"{where}.mu", spec["mu"]))
     return PVFriction(**{k: _number(f"{where}.{k}", spec[k]) for k in ("a1", "b1", "a2", "b2") if k in spec})
@@ -215,10 +195,10 @@ def spectrum_from_dict(tr, where="track"):
     """A TrackSpectrum, or a BandSpectrum when the object has `edges_m`, from case.json's track object."""
     body = {k: v for k, v in tr.items() if k not in TRACK_GRID_KEYS}
     if "edges_m" in body:
-        _check_keys(where, body, BAND_KEYS, required=("edges_m", "scales"))
+        validate.check_keys(where, body, BAND_KEYS, required=("edges_m", "scales"))
         return BandSpectrum(body.get("family", "german_low"), tuple(_numbers(f"{where}.edges_m", body["edges_m"])),
                             _numbers(f"{where}.scales", body["scales"]))
-    _check_keys(where, body, SPECTRUM_KEYS)
+    validate.check_keys(where, body, SPECTRUM_KEYS)
     return TrackSpectrum(**{k: (v if k == "family" else _number(f"{where}.{k}", v)) for k, v in body.items()})
 
 
@@ -266,29 +246,30 @@ def load_case(name_or_folder="dang2022", seed=None, track=None):
     path = folder / "case.json"
     spec = read_spec(folder)
     try:
-        _check_keys(str(path), spec, CASE_KEYS, required=[k for k, (req, _) in CASE_KEYS.items() if req])
+        validate.check_keys(str(path), spec, CASE_KEYS, required=[k for k, (req, _) in CASE_KEYS.items() if req])
         for k, (_, typ) in CASE_KEYS.items():
             if k in spec and typ is float:
                 _number(f"{path}: {k}", spec[k])
             elif k in spec and not isinstance(spec[k], typ):
                 raise ValueError(f"{path}: {k} = {spec[k]!r}; expected a {typ.__name__}")
         sl = spec["slippers"]
-        _check_keys(f"{path}: slippers", sl, SLIPPER_KEYS, required=SLIPPER_KEYS)
+        validate.check_keys(f"{path}: slippers", sl, SLIPPER_KEYS, required=SLIPPER_KEYS)
         vals = {k: _numbers(f"{path}: slippers.{k}", sl[k]) for k in SLIPPER_KEYS}
         slippers = Slippers.from_arrays(*(vals[k] for k in SLIPPER_KEYS))
         tr = spec["track"]
-        _check_keys(f"{path}: track", tr, TRACK_GRID_KEYS + SPECTRUM_KEYS + BAND_KEYS, required=("length_m", "ds_m"))
+        validate.check_keys(f"{path}: track", tr, TRACK_GRID_KEYS + SPECTRUM_KEYS + BAND_KEYS,
+                            required=("length_m", "ds_m"))
         spectrum = spectrum_from_dict(tr, f"{path}: track")
         fl = spec.get("aero_fluctuation")
         fluct = None
         if fl is not None:
-            _check_keys(f"{path}: aero_fluctuation", fl, AERO_FLUCTUATION_KEYS,
-                        required=("area_m2", "xi_m", "wavelength_m"))
+            validate.check_keys(f"{path}: aero_fluctuation", fl, AERO_FLUCTUATION_KEYS,
+                                required=("area_m2", "xi_m", "wavelength_m"))
             fluct = AeroFluctuation(**{k: _number(f"{path}: aero_fluctuation.{k}", v) for k, v in fl.items()})
         mt = spec.get("mount")
         mount = None
         if mt is not None:
-            _check_keys(f"{path}: mount", mt, MOUNT_KEYS, required=MOUNT_KEYS[:3])
+            validate.check_keys(f"{path}: mount", mt, MOUNT_KEYS, required=MOUNT_KEYS[:3])
             mount = SlipperMount(**{k: (v if k == "accelerometer" else _number(f"{path}: mount.{k}", v))
                                     for k, v in mt.items()})
         friction = _friction_from(spec["friction"], f"{path}: friction")

@@ -355,3 +355,43 @@ def optimise(case, space, u0, seeds, estimator="finite_difference", iterations=1
     history.append(dict(iteration=iterations, u=u.tolist(), design={n: float(v) for n, v in zip(space.names, x)},
                         final=True))
     return history
+
+
+def sweep_slopes(gaps_mm, values_g):
+    """Central finite-difference slopes [g per unit u] of a gap sweep at its interior gaps, per track
+    and as mean and SE: (values at g_{i+1} - at g_{i-1}) / (u_{i+1} - u_{i-1}), u = (gap - 1 mm) / 2 mm.
+    values_g: (gaps, tracks) on common tracks. Returns (per-track (gaps - 2, tracks), mean, se)."""
+    gap_space = Space.build(("gap_m",))
+    gaps_m = np.asarray(gaps_mm, dtype=float) * 1e-3
+    du = gap_space.to_unit(gaps_m[2:]) - gap_space.to_unit(gaps_m[:-2])
+    per_track = (np.asarray(values_g)[2:] - np.asarray(values_g)[:-2]) / np.asarray(du)[:, None]
+    mean, se = stats.mean_and_se(per_track, axis=1)
+    return per_track, mean, se
+
+
+def validate_estimator(estimator, case, gaps_mm, fd_slope, fd_se, seeds, tracks, window=Window(), note=""):
+    """A gradient estimator at interior sweep gaps against the sweep's slopes (`sweep_slopes`).
+
+    Agreement is |estimate - slope| <= sqrt(SE_est^2 + SE_fd^2) (1 combined SE; also 2, and the plain
+    sum of the SEs); on independent tracks the quadrature sum is the SE of the difference, on the
+    sweep's own tracks (common random numbers) it overstates it. Signs are compared where the
+    sweep's slope is significant (over 2 SE). Returns a JSON-ready dict."""
+    gap_space = Space.build(("gap_m",))
+    est_fn = ESTIMATORS[estimator]
+    ests = [est_fn(case, gap_space, gap_space.to_unit([g * 1e-3]), seeds, window=window, tracks=tracks)
+            for g in gaps_mm]
+    eg, ese = np.array([e.grad[0] for e in ests]), np.array([e.se[0] for e in ests])
+    fd_slope, fd_se = np.asarray(fd_slope), np.asarray(fd_se)
+    z = np.abs(eg - fd_slope) / np.sqrt(ese**2 + fd_se**2)
+    agree_sum = np.abs(eg - fd_slope) <= ese + fd_se
+    significant = np.abs(fd_slope) > 2 * fd_se
+    sign_ok = bool(np.all(np.sign(eg[significant]) == np.sign(fd_slope[significant])))
+    return dict(gaps_mm=list(map(float, gaps_mm)), fd_slope_g_per_u=fd_slope.tolist(), fd_se=fd_se.tolist(),
+                estimator_g_per_u=eg.tolist(), estimator_se=ese.tolist(), difference_in_combined_se=z.tolist(),
+                agree=(z <= 1).tolist(), agree_fraction=float(np.mean(z <= 1)), agree_2se_fraction=float(np.mean(z <= 2)),
+                agree_sum_se_fraction=float(agree_sum.mean()),
+                agree_note=note + "; agree: |difference| <= sqrt(SE_est^2 + SE_fd^2); agree_2se: twice that; "
+                                  "agree_sum_se: <= SE_est + SE_fd",
+                estimator_seeds=[int(seeds[0]), int(seeds[-1])], fd_significant=significant.tolist(),
+                sign_agrees_where_significant=sign_ok, windows_per_estimate=int(ests[0].windows),
+                unit="g per unit of u, u = (gap - 1 mm) / 2 mm")

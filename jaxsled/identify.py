@@ -37,7 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import montecarlo, params, records, sharding, solve
+from . import montecarlo, params, records, sharding, solve, validate
 from .loads import G_M_S2
 from .montecarlo import Window
 from .stats import curve_minimum, mean_and_se, ratio_of_means
@@ -172,12 +172,6 @@ EVALUATION_KEYS = ("tracks", "first_seed", "gaps_mm", "reference_gap_mm", "speed
 TARGET_KEYS = ("statistic", "value", "lower", "upper", "tolerance", "lower_se", "at_tracks", "weight", "source")
 
 
-def _strict(where, d, allowed):
-    from .case import _check_keys
-
-    _check_keys(where, d, allowed)
-
-
 def load_targets(path):
     """(Evaluation, [Target]) from a targets file (strict keys; every error names the file and field)."""
     path = Path(path)
@@ -190,9 +184,9 @@ def load_targets(path):
 
 def targets_from_dict(spec):
     """(Evaluation, [Target]) from the parsed targets object."""
-    _strict("targets file", spec, ("evaluation", "targets", "description"))
+    validate.check_keys("targets file", spec, ("evaluation", "targets", "description"))
     ev = spec.get("evaluation", {})
-    _strict("evaluation", ev, EVALUATION_KEYS)
+    validate.check_keys("evaluation", ev, EVALUATION_KEYS)
     for k, v in ev.items():
         vals = v if isinstance(v, list) else [v]
         if any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in vals):
@@ -211,7 +205,7 @@ def targets_from_dict(spec):
         raise ValueError("targets: expected a non-empty list of target objects")
     targets = []
     for i, t in enumerate(raw):
-        _strict(f"targets[{i}]", t, TARGET_KEYS)
+        validate.check_keys(f"targets[{i}]", t, TARGET_KEYS)
         if "statistic" not in t:
             raise ValueError(f"targets[{i}]: missing 'statistic'")
         for k in TARGET_KEYS[1:-1]:
@@ -409,7 +403,7 @@ def load_parameters(path):
     path = Path(path)
     spec = records.read_json(path, "parameters")
     try:
-        _strict("parameters file", spec, ("parameters", "description", "start"))
+        validate.check_keys("parameters file", spec, ("parameters", "description", "start"))
         raw = spec.get("parameters")
         if not isinstance(raw, list) or not raw:
             raise ValueError("parameters: expected a non-empty list")

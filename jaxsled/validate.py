@@ -5,6 +5,7 @@ Each raises ValueError naming the field, the offending value and what was expect
 
 from __future__ import annotations
 
+import difflib
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +46,37 @@ def positive(name, values, allow_zero=False):
         rel = ">= 0" if allow_zero else "> 0"
         raise ValueError(f"{name}: value {flat[bad[0]]} at index {bad[0]}; expected {rel}")
     return arr
+
+
+def check_keys(where, spec, allowed, required=()):
+    """Strict keys: an unknown key is an error with a did-you-mean; so is a missing required one."""
+    if not isinstance(spec, dict):
+        raise ValueError(f"{where}: {type(spec).__name__} {spec!r}; expected a JSON object")
+    for k in spec:
+        if k not in allowed:
+            near = difflib.get_close_matches(k, allowed, n=1)
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            raise ValueError(f"{where}: unknown key {k!r}{hint} (expected some of {sorted(allowed)})")
+    missing = [k for k in required if k not in spec]
+    if missing:
+        raise ValueError(f"{where}: missing {missing}")
+
+
+def concrete_fields(obj, positive=(), nonnegative=(), finite=()):
+    """__check_init__ helper: the named fields of an equinox Module, where concrete (not traced), are
+    finite and > 0 / >= 0 / finite; the error names the class, the field and the value."""
+    import jax
+
+    cls = type(obj).__name__
+    for names, ok, want in ((positive, lambda v: v > 0, "> 0"), (nonnegative, lambda v: v >= 0, ">= 0"),
+                            (finite, lambda v: True, "")):
+        for name in names:
+            v = getattr(obj, name)
+            if isinstance(v, jax.core.Tracer):
+                continue
+            arr = np.asarray(v, dtype=np.float64)
+            if not np.all(np.isfinite(arr)) or not np.all(ok(arr)):
+                raise ValueError(f"{cls}.{name} = {v}; expected a finite value" + (f" {want}" if want else ""))
 
 
 def gap_m(name, values):

@@ -59,6 +59,11 @@ class Material(eqx.Module):
     youngs_modulus_Pa: float
     poisson: float
 
+    def __check_init__(self):
+        validate.concrete_fields(self, positive=("density_kg_m3", "youngs_modulus_Pa"))
+        if not (isinstance(self.poisson, jax.core.Tracer) or 0.0 <= float(self.poisson) < 0.5):
+            raise ValueError(f"Material.poisson = {self.poisson}; expected 0 <= nu < 0.5")
+
     def wave_speed_m_s(self):
         """Longitudinal (P-) wave speed [m/s] sqrt(E (1 - nu) / (rho (1 + nu)(1 - 2 nu)))."""
         nu = self.poisson
@@ -77,6 +82,9 @@ class JohnsonCook(eqx.Module):
     n: float
     C: float
     ref_rate_1_s: float = 1.0
+
+    def __check_init__(self):
+        validate.concrete_fields(self, positive=("A_Pa", "B_Pa", "n", "ref_rate_1_s"), nonnegative=("C",))
 
     def rate_factor(self, rate_1_s):
         """Strain-rate factor 1 + C ln(eps_dot / eps_dot0), held at 1 below the reference rate."""
@@ -109,6 +117,12 @@ class Hooputra(eqx.Module):
     eps_s_minus: float  # ... equibiaxial compression
     k_s: float  # shear-curve pressure parameter
     f: float  # shear-curve parameter
+
+    def __check_init__(self):
+        validate.concrete_fields(self, positive=("eps_t_plus", "eps_t_minus", "eps_s_plus", "eps_s_minus", "b", "f"),
+                                 finite=("eta_plus", "eta_minus", "k_s"))
+        if float(self.eta_minus) == float(self.eta_plus):  # Eq. 9 divides by sinh(b (eta- - eta+))
+            raise ValueError(f"Hooputra.eta_plus = eta_minus = {self.eta_plus}; expected two different triaxialities")
 
     def ductile_fracture_strain(self, eta):
         """Equivalent plastic strain at ductile fracture eps_D** at triaxiality eta (Eq. 9)."""
@@ -184,6 +198,16 @@ class WearSurrogate(eqx.Module):
     passages: int = eqx.field(static=True, default=100)
     n_depth: int = eqx.field(static=True, default=256)
     n_columns: int = eqx.field(static=True, default=64)
+
+    def __check_init__(self):
+        validate.concrete_fields(self, positive=("real_area_fraction", "slope_rms", "depth_qs_m", "contraction",
+                                                 "sharpness", "eps_ref", "spacing_m", "element_depth_m"))
+        if not isinstance(self.contraction, jax.core.Tracer) and float(self.contraction) < 1.0:
+            raise ValueError(f"WearSurrogate.contraction = {self.contraction}; expected >= 1")
+        for name in ("passages", "n_depth", "n_columns"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and v >= 1):
+                raise ValueError(f"WearSurrogate.{name} = {v!r}; expected an integer >= 1")
 
     def plastic_wave_speed_m_s(self):
         """Plastic wave speed of the slipper c_p = sqrt(E_t(eps_ref) / rho) [m/s]."""
@@ -291,28 +315,35 @@ def load_case_surrogate(case_folder):
 
 
 def load_surrogate(path):
-    """A WearSurrogate from a JSON file (see jaxsled/data/dang2022/wear.json), every field checked."""
+    """A WearSurrogate from a JSON file (see jaxsled/data/dang2022/wear.json), read strictly: unknown
+    keys (with a did-you-mean), missing ones and non-numbers are errors naming the file and the field."""
+    from . import records
+
     path = Path(path)
-    spec = json.loads(path.read_text())
+    spec = records.read_json(path, "wear surrogate")
     parts = {"slipper": Material, "rail": Material, "flow": JohnsonCook, "fracture": Hooputra}
-    kw = {}
-    for key, cls in parts.items():
-        if key not in spec:
-            raise ValueError(f"{path.name}: missing '{key}'")
-        fields = [f.name for f in dataclasses.fields(cls)
-                  if f.default is dataclasses.MISSING and f.name not in spec[key]]
-        if fields:
-            raise ValueError(f"{path.name}: '{key}' lacks {fields}")
-        kw[key] = cls(**{k: float(v) for k, v in spec[key].items()})
-    sur = spec.get("surrogate", {})
     floats = ("real_area_fraction", "slope_rms", "depth_qs_m", "contraction", "sharpness", "eps_ref", "spacing_m",
               "element_depth_m")
-    missing = [k for k in floats if k not in sur]
-    if missing:
-        raise ValueError(f"{path.name}: 'surrogate' lacks {missing}")
-    for k in floats:
-        validate.positive(f"{path.name}: surrogate.{k}", sur[k])
-    if sur["contraction"] < 1.0:
-        raise ValueError(f"{path.name}: surrogate.contraction = {sur['contraction']}; expected >= 1")
-    ints = {k: int(sur[k]) for k in ("passages", "n_depth", "n_columns") if k in sur}
-    return WearSurrogate(**kw, **{k: float(sur[k]) for k in floats}, **ints)
+    ints = ("passages", "n_depth", "n_columns")
+
+    def number(where, v, integer=False):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not float(v).is_integer()):
+            raise ValueError(f"{path}: {where} = {v!r}; expected {'an integer' if integer else 'a number'}")
+        return int(v) if integer else float(v)
+
+    validate.check_keys(str(path), spec, ("description", "provenance", *parts, "surrogate"),
+                        required=(*parts, "surrogate"))
+    kw = {}
+    try:
+        for key, cls in parts.items():
+            names = [f.name for f in dataclasses.fields(cls)]
+            required = [f.name for f in dataclasses.fields(cls) if f.default is dataclasses.MISSING]
+            validate.check_keys(f"{path}: {key}", spec[key], names, required=required)
+            kw[key] = cls(**{k: number(f"{key}.{k}", v) for k, v in spec[key].items()})
+        sur = spec["surrogate"]
+        validate.check_keys(f"{path}: surrogate", sur, floats + ints, required=floats)
+        return WearSurrogate(**kw, **{k: number(f"surrogate.{k}", sur[k]) for k in floats},
+                             **{k: number(f"surrogate.{k}", sur[k], integer=True) for k in ints if k in sur})
+    except ValueError as err:
+        msg = str(err)
+        raise ValueError(msg if str(path) in msg else f"{path}: {msg}") from None

@@ -89,7 +89,7 @@ def test_compliant_slippers_rest_in_equilibrium():
             assert np.allclose(np.asarray(y0)[7:9], (600.0 * G_M_S2 / 2 - 5.0 * G_M_S2) / mount.stiffness_N_per_m)
     with pytest.raises(ValueError, match="accelerometer = 'wing'"):
         SlipperMount(5.0, 1e8, 0.0, accelerometer="wing")
-    with pytest.raises(ValueError, match="mass_kg = -1.0"):
+    with pytest.raises(ValueError, match="mass_kg = -1.0; expected a finite value > 0"):
         SlipperMount(-1.0, 1e8, 0.0)
     with pytest.raises(ValueError, match="below half the sled's smallest mass"):
         dataclasses.replace(make_case(), mount=SlipperMount(150.0, 1e8, 0.0))

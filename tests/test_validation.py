@@ -1,3 +1,4 @@
+import equinox as eqx
 import numpy as np
 import pytest
 
@@ -100,6 +101,29 @@ def test_case_folder_missing_key(tmp_path):
     del spec["slippers"]["gap_m"]
     (folder / "case.json").write_text(json.dumps(spec))
     with pytest.raises(ValueError, match=r"slippers: missing \['gap_m'\]"):
+        jaxsled.load_case(folder)
+
+
+def test_case_folder_mount_round_trip_and_strict_keys(tmp_path):
+    import json
+
+    from jaxsled.case import SlipperMount, save_case
+
+    case = jaxsled.load_case("dang2022_release")
+    mount = SlipperMount(6.0, 3e8, 5e3, accelerometer="body")
+    folder = save_case(eqx.tree_at(lambda c: c.mount, case, mount, is_leaf=lambda x: x is None), tmp_path / "m",
+                       template="dang2022_release")
+    back = jaxsled.load_case(folder)
+    assert back.mount == mount and jaxsled.load_case("dang2022_release").mount is None
+    spec = json.loads((folder / "case.json").read_text())
+    spec["mount"]["mas_kg"] = spec["mount"].pop("mass_kg")
+    (folder / "case.json").write_text(json.dumps(spec))
+    with pytest.raises(ValueError, match="mount: unknown key 'mas_kg'; did you mean 'mass_kg'"):
+        jaxsled.load_case(folder)
+    spec["mount"]["mass_kg"] = spec["mount"].pop("mas_kg")
+    spec["mount"]["accelerometer"] = "shoe"
+    (folder / "case.json").write_text(json.dumps(spec))
+    with pytest.raises(ValueError, match="accelerometer = 'shoe'"):
         jaxsled.load_case(folder)
 
 

@@ -120,19 +120,24 @@ def test_wear_height_integrates_rate():
     assert wear.linearity_r2(s, np.asarray(h)) == pytest.approx(1.0)
 
 
-def test_load_surrogate_names_missing_field(tmp_path, surrogate):
+@pytest.mark.parametrize("edit, message", [
+    (lambda s: s["fracture"].pop("b"), r"fracture: missing \['b'\]"),
+    (lambda s: s["surrogate"].__setitem__("slope_rms", -0.1), "WearSurrogate.slope_rms = -0.1; expected a finite value > 0"),
+    (lambda s: s["surrogate"].__setitem__("spacing", 0.01), "unknown key 'spacing'; did you mean 'spacing_m'"),
+    (lambda s: s["flow"].__setitem__("A_Pa", "1e9"), r"flow.A_Pa = '1e9'; expected a number"),
+    (lambda s: s["slipper"].__setitem__("poisson", 0.6), "Material.poisson = 0.6; expected 0 <= nu < 0.5"),
+    (lambda s: s["surrogate"].__setitem__("passages", 2.5), "surrogate.passages = 2.5; expected an integer"),
+    (lambda s: s.__setitem__("surogate", {}), "unknown key 'surogate'; did you mean 'surrogate'"),
+])
+def test_load_surrogate_is_strict_and_names_the_field(tmp_path, edit, message):
     import json
 
     spec = json.loads((DATA_DIR / "dang2022" / "wear.json").read_text())
-    del spec["fracture"]["b"]
+    edit(spec)
     (tmp_path / "w.json").write_text(json.dumps(spec))
-    with pytest.raises(ValueError, match="'fracture' lacks \\['b'\\]"):
+    with pytest.raises(ValueError, match=message) as err:
         wear.load_surrogate(tmp_path / "w.json")
-    spec = json.loads((DATA_DIR / "dang2022" / "wear.json").read_text())
-    spec["surrogate"]["slope_rms"] = -0.1
-    (tmp_path / "w.json").write_text(json.dumps(spec))
-    with pytest.raises(ValueError, match="slope_rms"):
-        wear.load_surrogate(tmp_path / "w.json")
+    assert "w.json" in str(err.value)
 
 
 def test_worn_profile_placed_at_a_window():

@@ -87,14 +87,17 @@ def test_ratio_of_means_and_its_standard_error():
     assert r == pytest.approx(1.0) and se == pytest.approx(np.std(a - b, ddof=1) / 2 / b.mean())
 
 
-def test_common_random_numbers_identified_case(paper_case):
-    """The built-in case (band spectrum, aero fluctuation): the same (design, seed) in one batch gives
-    the same bits, and in batches of another composition the same value to rounding (on this case
-    batch composition moves the last bit; the release case is bitwise, test above)."""
-    res = montecarlo.evaluate(paper_case, {"gap_m": np.array([2e-3, 2e-3])}, [7, 8], SHORT)
+@pytest.mark.parametrize("name, maxulp", [("dang2022_rigid", 4), ("dang2022", 16)])
+def test_common_random_numbers_identified_cases(name, maxulp):
+    """The identified cases (band spectrum, aero fluctuation; dang2022 with compliant slippers): the
+    same (design, seed) in one batch gives the same bits, and in batches of another composition the
+    same value to rounding (batch composition moves the last bits: measured 1-4 ulp on the rigid
+    case and 9 on the compliant one over this 4 ms window; the release case is bitwise, test above)."""
+    case = jaxsled.load_case(name)
+    res = montecarlo.evaluate(case, {"gap_m": np.array([2e-3, 2e-3])}, [7, 8], SHORT)
     assert np.array_equal(res.values_g[0], res.values_g[1])
-    other = montecarlo.evaluate(paper_case, {"gap_m": np.array([2e-3])}, [7, 9], SHORT)
-    np.testing.assert_array_max_ulp(other.values_g[0, 0], res.values_g[0, 0], maxulp=4)
+    other = montecarlo.evaluate(case, {"gap_m": np.array([2e-3])}, [7, 9], SHORT)
+    np.testing.assert_array_max_ulp(other.values_g[0, 0], res.values_g[0, 0], maxulp=maxulp)
     assert other.values_g[0, 1] != res.values_g[0, 1]
 
 

@@ -61,7 +61,7 @@ def test_derived_columns_and_statistics_of_an_analytic_run(tmp_path):
 
 
 def test_sampled_run_gives_the_simulation_statistics(paper_case):
-    sol = jaxsled.simulate(paper_case, 0.0, 0.8)
+    sol = jaxsled.simulate(paper_case, 0.0, 1.6)
     summary, _ = analysis.summarise(sol, paper_case)
     t, x, v, ay = testdata.synthetic_record(sol, paper_case, rate_hz=50_000.0, noise_m=0.0, noise_m_s=0.0,
                                             noise_g=0.0)
@@ -75,7 +75,7 @@ def test_sampled_run_gives_the_simulation_statistics(paper_case):
     rows = testdata.error_table(meas, sim)
     assert [r["statistic"] for r in rows] == list(testdata.STATISTICS)
     md = testdata.error_markdown(rows, meas_v, sim_v, "sampled run")
-    assert "| max_velocity_m_s |" in md and "n/a" in md  # 1700 m/s is never reached in 0.8 s
+    assert "| max_velocity_m_s |" in md and "n/a" in md  # 1700 m/s is never reached in 1.6 s
 
 
 def test_the_shipped_example_reads_and_says_what_it_is():

@@ -9,6 +9,24 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def test_reproduce_paper_with_test_data(tmp_path):
+    from experiments import reproduce_paper
+    from jaxsled.case import DATA_DIR
+
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t_s,vx_kmh\n0,0\n0.1,10\n0.2,20\n")
+    with pytest.raises(SystemExit) as err:  # refused by the parser, before the case is loaded
+        reproduce_paper.main(["--quick", "--out", str(tmp_path / "b"), "--test-data", str(bad)])
+    assert err.value.code == 2
+    example = DATA_DIR / "test_data" / "synthetic_dang2022.csv"
+    summary = reproduce_paper.main(["--quick", "--out", str(tmp_path), "--test-data", str(example)])
+    md = (tmp_path / "test_data_comparison.md").read_text()
+    assert "| max_displacement_m |" in md and (tmp_path / "test_data_spectrogram.png").stat().st_size > 0
+    rows = {r["statistic"]: r for r in json.loads((tmp_path / "summary.json").read_text())["test_data"]["rows"]}
+    assert rows["max_velocity_m_s"]["simulated"] == pytest.approx(summary["max_velocity_m_s"])
+    assert rows["max_velocity_m_s"]["measured"] > 1500  # the example is a whole run; the quick one 1.2 s
+
+
 def test_reproduce_paper_quick(tmp_path):
     from experiments import reproduce_paper
 

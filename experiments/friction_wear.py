@@ -64,12 +64,10 @@ def main(argv=None):
         p.error(f"--ensemble {a.ensemble}: expected 0 (none) or at least 2 seeds")
     _cli.start()
 
-    import equinox as eqx
     import numpy as np
 
     import jaxsled
-    from jaxsled import analysis, montecarlo, plots, records, stats, validate, wear, workflow
-    from jaxsled.case import WearProfile
+    from jaxsled import analysis, plots, records, stats, validate, wear, workflow
     from jaxsled.dynamics import TH
     from jaxsled.friction import PVFriction
 
@@ -92,26 +90,9 @@ def main(argv=None):
     ts1, ys1 = np.asarray(res.pass1.ts), np.asarray(res.pass1.ys)
     ts2, ys2 = np.asarray(res.pass2.ts), np.asarray(res.pass2.ys)
 
-    # Mach-5 windows with and without wear, same seeds: the worn gap is h at the window's place in pass 1
     log(f"[friction_wear] Mach-5 windows, {n_tracks} seeds, without and with wear")
-    window = montecarlo.Window()
-    seeds = np.arange(1000, 1000 + n_tracks)
-    s_window = workflow.window_position(res.pass1, window.vx_m_s)
-    shifted = wr.profile(origin_m=s_window)
-    tracks = montecarlo.window_tracks(res.case1, window, seeds)
-    with_wear = lambda c: eqx.tree_at(lambda c: c.wear, c, shifted)  # noqa: E731
-    win1 = montecarlo.window_rms_g(res.case1, window, seeds, tracks=tracks)
-    win2 = montecarlo.window_rms_g(with_wear(res.case2), window, seeds, tracks=tracks)
-    # each change alone: the worn gap with mu = 0.2, and mu(PV) at the initial gap
-    win_gap = montecarlo.window_rms_g(with_wear(res.case1), window, seeds, tracks=tracks)
-    win_mu = montecarlo.window_rms_g(eqx.tree_at(lambda c: c.wear, res.case2, WearProfile.none()), window, seeds,
-                                     tracks=tracks)
-    ratio = win2 / win1
-    m1, se1 = stats.mean_and_se(win1)
-    m2, se2 = stats.mean_and_se(win2)
-    r_mean, r_se = stats.ratio_of_means(win2, win1)
-    decomposition = {"worn_gap_only": stats.ratio_of_means(win_gap, win1),
-                     "mu_pv_only": stats.ratio_of_means(win_mu, win1)}
+    m5 = workflow.mach5_wear_ratios(res, np.arange(1000, 1000 + n_tracks))
+    (r_mean, r_se), decomposition = m5["ratio"], m5["ratio_decomposition"]
     log(f"[friction_wear]   ratio with / without {r_mean:.3f} +- {r_se:.3f}; worn gap alone "
         f"{decomposition['worn_gap_only'][0]:.3f} +- {decomposition['worn_gap_only'][1]:.3f}, mu(PV) alone "
         f"{decomposition['mu_pv_only'][0]:.3f} +- {decomposition['mu_pv_only'][1]:.3f}")
@@ -119,21 +100,14 @@ def main(argv=None):
     # the paper's own statistic, whole runs of both passes, over track seeds (each seed its own pass 1 and wear)
     whole = None
     if a.ensemble:
-        fits = []
+        runs = []
         for seed in range(a.ensemble):
-            t_run = time.perf_counter()
             c = jaxsled.load_case(a.case_folder, seed=seed)
-            if np.array_equal(c.track.heights_m, case.track.heights_m):  # the main run's rail: reuse it
-                fits.append([s1["rms_ay_front_g_at_1700_linear_fit"], s2["rms_ay_front_g_at_1700_linear_fit"]])
-            else:
-                r = workflow.run_two_pass(c, surrogate, mu_samples=samples, t1_s=t1, log=lambda m: None)
-                fits.append([analysis.summarise(sol, cc)[0]["rms_ay_front_g_at_1700_linear_fit"]
-                             for sol, cc in ((r.pass1, r.case1), (r.pass2, r.case2))])
-            log(f"[friction_wear] whole-run ensemble, seed {seed} ({seed + 1}/{a.ensemble}): RMS a_y at 1700 m/s "
-                f"(line) {fits[-1][0]:.1f} g without, {fits[-1][1]:.1f} g with; {time.perf_counter() - t_run:.1f} s")
-        f = np.array(fits)
+            runs.append((c, res if np.array_equal(c.track.heights_m, case.track.heights_m) else None))
+        f, ratio_whole = workflow.whole_run_wear_ratio(runs, surrogate, samples, t1,
+                                                       log=lambda m: log(f"[friction_wear] {m}"))
         whole = dict(seeds=list(range(a.ensemble)), rms_fit_without_g=f[:, 0].tolist(), rms_fit_with_g=f[:, 1].tolist(),
-                     ratio=stats.ratio_of_means(f[:, 1], f[:, 0]))
+                     ratio=ratio_whole)
 
     centres1, pitch1, slope1 = analysis.pitch_amplitude_trend(ts1, ys1[:, TH])
     centres2, pitch2, slope2 = analysis.pitch_amplitude_trend(ts2, ys2[:, TH])
@@ -141,8 +115,6 @@ def main(argv=None):
     rms1 = analysis.rms_by_speed(ts1, ys1, v_centres, 25.0)
     rms2 = analysis.rms_by_speed(ts2, ys2, v_centres, 25.0)
     rates = wr.rates_m_per_m
-    machs = wr.speeds_m_s / case.loads.sound_speed_m_s
-    i2, i25 = int(np.argmin(np.abs(machs - 2.0))), int(np.argmin(np.abs(machs - 2.5)))
     keys = ("total_time_s", "max_displacement_m", "max_velocity_m_s", "rms_ay_front_g_at_1700",
             "rms_ay_front_g_at_1700_linear_fit", "max_abs_ay_front_g", "max_abs_pitch_deg",
             "rms_nonzero_pressure_mach5_MPa", "max_abs_normal_force_front_N")
@@ -152,9 +124,7 @@ def main(argv=None):
         wear_linearity_r2=wear.linearity_r2(wr.s_grid_m, wr.height_m),
         wear_speeds_m_s=wr.speeds_m_s.tolist(),
         wear_rates_um_per_m=(rates * 1e6).tolist(),
-        wear_rate_rising_mach_0p5_to_2=bool(np.all(np.diff(rates[: i2 + 1]) >= 0) and rates[i2] > rates[0]),
-        wear_rate_dip_mach_2_to_2p5=bool(rates[i25] < rates[i2]),
-        wear_rate_rising_mach_2p5_to_5=bool(np.all(np.diff(rates[i25:]) >= 0) and rates[-1] > rates[i25]),
+        **wear.rate_shape(wr.speeds_m_s, rates, case.loads.sound_speed_m_s),
         plastic_wave_speed_m_s=float(surrogate.plastic_wave_speed_m_s()),
         pass1_inputs={k: np.asarray(v).tolist() for k, v in inp.items()},
         friction_fit=res.friction_fit,
@@ -163,12 +133,10 @@ def main(argv=None):
         pitch_amplitude_grows_with_wear=bool(slope2 > 0 and slope2 > slope1),
         rms_ratio_at_1700=s2["rms_ay_front_g_at_1700"] / s1["rms_ay_front_g_at_1700"],
         rms_ratio_at_1700_linear_fit=s2["rms_ay_front_g_at_1700_linear_fit"] / s1["rms_ay_front_g_at_1700_linear_fit"],
-        mach5_windows=dict(seeds=seeds.tolist(), window_position_m=s_window,
-                           worn_gap_mm=float((case.slippers.gap_m[0] + np.interp(s_window, wr.s_grid_m, wr.height_m)) * 1e3),
-                           rms_g_without=win1.tolist(), rms_g_with=win2.tolist(), mean_without_g=m1, se_without_g=se1,
-                           mean_with_g=m2, se_with_g=se2, per_seed_ratio_mean=float(ratio.mean()),
-                           ratio_decomposition=decomposition, rms_g_worn_gap_only=win_gap.tolist(),
-                           rms_g_mu_pv_only=win_mu.tolist()),
+        mach5_windows=dict(**{k: v for k, v in m5.items() if k != "ratio"},
+                           **dict(zip(("mean_without_g", "se_without_g"), stats.mean_and_se(m5["rms_g_without"]))),
+                           **dict(zip(("mean_with_g", "se_with_g"), stats.mean_and_se(m5["rms_g_with"]))),
+                           per_seed_ratio_mean=float(np.mean(m5["rms_g_with"] / m5["rms_g_without"]))),
         rms_ratio_mach5_ensemble=r_mean, rms_ratio_mach5_ensemble_se=r_se,
         whole_run_ensemble=whole,
         rms_ratio_at_1700_linear_fit_ensemble=None if whole is None else whole["ratio"][0],

@@ -14,7 +14,7 @@ import time
 import equinox as eqx
 import numpy as np
 
-from . import analysis, wear
+from . import analysis, montecarlo, stats, wear
 from .case import WearProfile
 from .dynamics import VX, X
 from .friction import ConstantFriction, PVFriction, fit_pv_friction
@@ -161,3 +161,46 @@ def run_two_pass(case, surrogate, mu_samples=None, t1_s=None, scheme=None, progr
     sol2 = simulate(case2, 0.0, t1, scheme=scheme, progress=progress)
     walls["pass2_s"] = time.perf_counter() - t0
     return TwoPass(sol1, sol2, case1, case2, inputs, tuple(np.asarray(m) for m in mu_samples), fit, wr, walls)
+
+
+def mach5_wear_ratios(two_pass, seeds, window=None):
+    """Mach-5 windows of the two passes on the same track seeds: the RMS ratio with / without friction
+    and wear, and each change alone (the worn gap with mu = 0.2; mu(PV) at the initial gap).
+
+    The worn gap of a window is g0 + h(s) at the window's place in pass 1 (`window_position`), the
+    wear profile shifted so that the window's segment starts there. Ratios are ratios of means
+    with their delta-method SE (`stats.ratio_of_means`). Returns a dict of arrays [g] and ratios."""
+    window = montecarlo.Window() if window is None else window
+    res, wr = two_pass, two_pass.wear
+    seeds = np.asarray(seeds)
+    s_window = window_position(res.pass1, window.vx_m_s)
+    shifted = wr.profile(origin_m=s_window)
+    tracks = montecarlo.window_tracks(res.case1, window, seeds)
+    with_wear = lambda c: eqx.tree_at(lambda c: c.wear, c, shifted)  # noqa: E731
+    rms = lambda c: montecarlo.window_rms_g(c, window, seeds, tracks=tracks)  # noqa: E731
+    without, with_fw = rms(res.case1), rms(with_wear(res.case2))
+    gap_only, mu_only = rms(with_wear(res.case1)), rms(eqx.tree_at(lambda c: c.wear, res.case2, WearProfile.none()))
+    g0 = float(np.asarray(res.case1.slippers.gap_m)[0])
+    return dict(seeds=seeds, window_position_m=s_window,
+                worn_gap_mm=(g0 + float(np.interp(s_window, wr.s_grid_m, wr.height_m))) * 1e3,
+                rms_g_without=without, rms_g_with=with_fw, rms_g_worn_gap_only=gap_only, rms_g_mu_pv_only=mu_only,
+                ratio=stats.ratio_of_means(with_fw, without),
+                ratio_decomposition={"worn_gap_only": stats.ratio_of_means(gap_only, without),
+                                     "mu_pv_only": stats.ratio_of_means(mu_only, without)})
+
+
+def whole_run_wear_ratio(cases, surrogate, mu_samples=None, t1_s=None, scheme=None, log=print):
+    """The paper's statistic over rails: for each case (one per track seed), both passes as whole runs
+    and the RMS at 1700 m/s on the line through the 800-1700 m/s windows. cases: (case, TwoPass or
+    None) pairs, a TwoPass already run being reused. Returns (per-run [without, with] [g], ratio of
+    means and its SE)."""
+    fits = []
+    for case, done in cases:
+        t0 = time.perf_counter()
+        r = done if done is not None else run_two_pass(case, surrogate, mu_samples, t1_s, scheme, log=lambda m: None)
+        fits.append([analysis.summarise(sol, c)[0]["rms_ay_front_g_at_1700_linear_fit"]
+                     for sol, c in ((r.pass1, r.case1), (r.pass2, r.case2))])
+        log(f"whole-run ensemble, run {len(fits)}/{len(cases)}: RMS a_y at 1700 m/s (line) {fits[-1][0]:.1f} g "
+            f"without, {fits[-1][1]:.1f} g with; {time.perf_counter() - t0:.1f} s")
+    f = np.array(fits)
+    return f, stats.ratio_of_means(f[:, 1], f[:, 0])

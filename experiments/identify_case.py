@@ -2,7 +2,9 @@
 generation one batched Monte-Carlo evaluation on common track seeds, checkpointed and resumable.
 
 Default: the built-in paper case against the paper's statistics (jaxsled/data/targets/dang2022.json)
-over the unknowns of jaxsled/data/targets/dang2022_parameters.json. The best point is then
+over the unknowns of jaxsled/data/targets/dang2022_mount_refine_parameters.json (14, with absolute
+bounds, compliant slippers included; dang2022_parameters.json holds the rigid search's 14, with
+factors on its starting case). The best point is then
 re-evaluated on track seeds the search did not use (--validation-tracks, 7 gaps), beside the
 starting case. Writes identify.json (every point with its statistics and loss, the best point, each
 target's residual on the search and the validation seeds), figures (loss by generation, targets

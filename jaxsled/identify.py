@@ -62,7 +62,9 @@ STATISTICS = {
 
 DATA_DIR = Path(__file__).parent / "data" / "targets"
 DEFAULT_TARGETS = DATA_DIR / "dang2022.json"  # the paper's statistics
-DEFAULT_PARAMETERS = DATA_DIR / "dang2022_parameters.json"  # the paper case's unpublished inputs
+# the paper case's unpublished inputs with absolute bounds (valid from any start; adds compliant slippers to a
+# rigid one): those of the built-in case's last refinement
+DEFAULT_PARAMETERS = DATA_DIR / "dang2022_mount_refine_parameters.json"
 MACH5_WINDOW_SPEED_M_S = 1700.0  # the speed the default Window is centred on (montecarlo.Window)
 
 

@@ -31,7 +31,7 @@ def main(argv=None):
     import numpy as np
 
     import jaxsled
-    from jaxsled import records
+    from jaxsled import dynamics, records
     from jaxsled.case import save_case
 
     log = _cli.log_fn(a)
@@ -45,7 +45,7 @@ def main(argv=None):
 
     def run(pv):
         ys = np.asarray(jaxsled.simulate(with_factors(pv)).ys)
-        return np.array([ys[:, 0].max(), ys[:, 1].max()])
+        return np.array([ys[:, dynamics.X].max(), ys[:, dynamics.VX].max()])
 
     pv, target, history = np.array([1.0, 1.0]), np.array([TARGET_S_M, TARGET_V_M_S]), []
     for it in range(a.iterations):

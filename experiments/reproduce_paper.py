@@ -55,7 +55,7 @@ def main(argv=None):
     import numpy as np
 
     import jaxsled
-    from jaxsled import analysis, plots, records, solve
+    from jaxsled import analysis, dynamics, plots, records, solve
 
     wall0 = time.perf_counter()
     seed_label = "of the case file" if a.seed is None else a.seed
@@ -75,7 +75,7 @@ def main(argv=None):
     rms_g = analysis.rms_by_speed(ts, ys, v_centres, 25.0)
     w = analysis.step_weights(ts)
     contact = np.abs(out["normal_front_N"]) > analysis.CONTACT_THRESHOLD_N
-    rms_p = np.array([analysis.rms_nonzero(out["pressure_front_MPa"], w, contact & (np.abs(ys[:, 1] - vc) <= 25.0))
+    rms_p = np.array([analysis.rms_nonzero(out["pressure_front_MPa"], w, contact & (np.abs(ys[:, dynamics.VX] - vc) <= 25.0))
                       for vc in v_centres])
     summary.update(wall_s=time.perf_counter() - wall0, simulate_wall_s=sim_s, t_end_s=t1, quick=a.quick,
                    seed=a.seed, scheme=sol.scheme,
@@ -117,7 +117,7 @@ def main(argv=None):
     figs = {
         "fig14_inputs.png": plots.fig14(ts, ys, out["normal_front_N"], v_centres, rms_p),
         "fig21_displacement_velocity.png": plots.fig21(ts, ys, paper),
-        "fig22_pitch.png": plots.fig22([(ts, ys[:, 4], "jaxsled")]),
+        "fig22_pitch.png": plots.fig22([(ts, ys[:, dynamics.TH], "jaxsled")]),
         "fig23_ay_front.png": plots.fig23(ts, out["ay_front_m_s2"]),
         "fig24_rms_vs_velocity.png": plots.fig24(v_centres, rms_g, label=f"track seed {seed_label}", band=band,
                                                  runs=() if series is None else test_runs(series)),

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import tempfile
 from pathlib import Path
 
 SCHEMES = ("symplectic_euler", "rk4")
@@ -50,9 +51,8 @@ def check(p, a):
     out = a.out
     try:
         out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".write-test"
-        probe.write_text("")
-        probe.unlink()
+        with tempfile.TemporaryFile(dir=out):  # can files be made there? (created and removed, nothing written)
+            pass
     except OSError as err:
         p.error(f"--out {out}: cannot write there ({err.strerror})")
     return a

@@ -13,6 +13,8 @@ The package's example, jaxsled/data/test_data/synthetic_dang2022.csv, was writte
 
 from __future__ import annotations
 
+from importlib import metadata
+
 from experiments import _cli
 
 FILE_NAME = "synthetic_dang2022.csv"
@@ -27,24 +29,21 @@ def main(argv=None):
     if not 10.0 <= a.rate_hz <= 20_000.0:
         p.error(f"--rate-hz {a.rate_hz}: expected 10-20000 Hz")
     _cli.start()
-    import numpy as np
-
     import jaxsled
     from jaxsled import records, testdata
+    from jaxsled.loads import G_M_S2
 
     case = jaxsled.load_case(a.case_folder, seed=a.seed)
     print(f"[make_example_test_data] simulating {case.name} on track seed {a.seed}", flush=True)
     sol = jaxsled.simulate(case)
     noise = dict(noise_m=0.5, noise_m_s=0.5, noise_g=2.0)
     t, x, v, ay = testdata.synthetic_record(sol, case, a.rate_hz, seed=a.seed, **noise)
-    from importlib import metadata
-
     head = (f"# SYNTHETIC EXAMPLE, NOT MEASURED DATA: a jaxsled {metadata.version('jaxsled')} simulation of the built-in "
             f"case {case.name!r} on track seed {a.seed},\n# sampled at {a.rate_hz:g} Hz with white noise "
             f"({noise['noise_m']} m, {noise['noise_m_s']} m/s, {noise['noise_g']} g RMS) by "
             "experiments.make_example_test_data.\n# It shows the test-data format (jaxsled.testdata); "
             "comparing a simulation with it checks the plumbing, not the model.\n")
-    body = "\n".join(f"{ti:.6f},{xi:.3f},{vi:.3f},{ai / 9.80665:.3f}" for ti, xi, vi, ai in zip(t, x, v, ay))
+    body = "\n".join(f"{ti:.6f},{xi:.3f},{vi:.3f},{ai / G_M_S2:.3f}" for ti, xi, vi, ai in zip(t, x, v, ay))
     out = a.out / FILE_NAME
     records.atomic_write_text(out, head + "t_s,x_m,vx_m_s,ay_front_g\n" + body + "\n")
     print(f"[make_example_test_data] {t.size} samples over {t[0]:.3f}-{t[-1]:.3f} s; wrote {out}", flush=True)

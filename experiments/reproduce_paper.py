@@ -10,8 +10,8 @@ seeds; --ensemble N adds whole runs on seeds 0..N-1 and reports each target's me
 
 --test-data FILE.csv: a measured run (radar displacement and/or velocity, front-slipper a_y; format
 in jaxsled.testdata): the same statistics from the test and from the main run, an error table
-(test_data_comparison.md / .json), the test's RMS by speed on the Fig. 24 figure and the test's
-spectrogram (test_data_spectrogram.png). The file is checked before anything is computed. An
+(test_data_comparison.md, and under test_data in summary.json), the test's RMS by speed on the
+Fig. 24 figure and the test's spectrogram (test_data_spectrogram.png). The file is checked before anything is computed. An
 example (synthetic, made from a simulation) is jaxsled/data/test_data/synthetic_dang2022.csv.
 
     python -m experiments.reproduce_paper [--out DIR] [--seed N] [--quick] [--ensemble N] [--test-data FILE]
@@ -120,7 +120,7 @@ def main(argv=None):
         "fig22_pitch.png": plots.fig22([(ts, ys[:, dynamics.TH], "jaxsled")]),
         "fig23_ay_front.png": plots.fig23(ts, out["ay_front_m_s2"]),
         "fig24_rms_vs_velocity.png": plots.fig24(v_centres, rms_g, label=f"track seed {seed_label}", band=band,
-                                                 runs=() if series is None else test_runs(series)),
+                                                 runs=() if series is None else _test_curve(series)),
         "fig26_spectrogram.png": plots.fig26(ts, out["ay_front_m_s2"]),
     }
     if series is not None:
@@ -142,7 +142,7 @@ def main(argv=None):
     return summary
 
 
-def test_runs(series):
+def _test_curve(series):
     """The test's RMS by speed as a further Fig. 24 curve (empty when it has no accelerometer)."""
     import numpy as np
 

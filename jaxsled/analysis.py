@@ -87,6 +87,14 @@ def rms_nonzero(values, weights, mask):
     return float(np.sqrt(np.sum(w * values**2) / np.sum(w))) if np.sum(w) > 0 else float("nan")
 
 
+def line_at(v, r, at):
+    """The least-squares line through the finite (v, r) evaluated at `at`; NaN with fewer than 3 points
+    (the paper's RMS at 1700 m/s from the 800-1700 m/s windows)."""
+    v, r = np.asarray(v), np.asarray(r)
+    ok = np.isfinite(r)
+    return float(np.polyval(np.polyfit(v[ok], r[ok], 1), at)) if ok.sum() >= 3 else float("nan")
+
+
 def summarise(solution, case, speed_half_width_m_s=25.0):
     """The paper's Table-2 and Section V quantities for a whole-run Solution, SI and named units."""
     ts, ys = np.asarray(solution.ts), np.asarray(solution.ys)
@@ -103,8 +111,7 @@ def summarise(solution, case, speed_half_width_m_s=25.0):
     rms1700 = rms_by_speed(ts, ys, [1700.0], speed_half_width_m_s)[0]
     fit_v = np.arange(800.0, 1701.0, 100.0)
     fit_r = rms_by_speed(ts, ys, fit_v, speed_half_width_m_s)
-    ok = np.isfinite(fit_r)
-    rms1700_fit = float(np.polyval(np.polyfit(fit_v[ok], fit_r[ok], 1), 1700.0)) if ok.sum() >= 3 else float("nan")
+    rms1700_fit = line_at(fit_v, fit_r, 1700.0)
     return dict(
         total_time_s=float(ts[i_vmax]),
         max_displacement_m=float(np.max(ys[:, X])),

@@ -86,7 +86,7 @@ def from_arrays(t_s, x_m=None, vx_m_s=None, ay_front_m_s2=None, source="arrays")
     if x is None:
         x = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * step)])
         derived.append("x_m from vx_m_s (x = 0 at the first sample)")
-    elif "vx_m_s from x_m" not in derived:
+    elif vx_m_s is not None:  # both given: they must agree
         run = float(np.sum(0.5 * (v[1:] + v[:-1]) * step))
         dx = float(x[-1] - x[0])
         if abs(run) > 10.0 and not 0.8 <= dx / run <= 1.25:
@@ -131,10 +131,7 @@ def load_test_data(path):
                     from None
     col = {c: data[:, j] for j, c in enumerate(header)}
     ay = col.get("ay_front_m_s2", None if "ay_front_g" not in col else col["ay_front_g"] * G_M_S2)
-    try:
-        return from_arrays(col["t_s"], col.get("x_m"), col.get("vx_m_s"), ay, source=str(path))
-    except ValueError as err:
-        raise ValueError(str(err)) from None
+    return from_arrays(col["t_s"], col.get("x_m"), col.get("vx_m_s"), ay, source=str(path))
 
 
 def _finite(source, name, values, n=None):
@@ -159,11 +156,6 @@ def rms_by_speed_g(series, v_centres=SPEED_CENTRES_M_S, half_width_m_s=25.0):
     return out
 
 
-def _fit_at_1700(v, r):
-    ok = np.isfinite(r)
-    return float(np.polyval(np.polyfit(v[ok], r[ok], 1), 1700.0)) if ok.sum() >= 3 else float("nan")
-
-
 def statistics(series, half_width_m_s=25.0):
     """The run statistics of a TestSeries (STATISTICS), and its RMS by speed [g] over SPEED_CENTRES_M_S."""
     i = int(np.argmax(series.vx_m_s))
@@ -173,7 +165,7 @@ def statistics(series, half_width_m_s=25.0):
     return dict(total_time_s=float(series.t_s[i]), max_displacement_m=float(np.max(series.x_m)),
                 max_velocity_m_s=float(series.vx_m_s[i]),
                 rms_ay_front_g_at_1700=float(rms_by_speed_g(series, [1700.0], half_width_m_s)[0]),
-                rms_ay_front_g_at_1700_linear_fit=_fit_at_1700(FIT_SPEEDS_M_S, fit),
+                rms_ay_front_g_at_1700_linear_fit=analysis.line_at(FIT_SPEEDS_M_S, fit, 1700.0),
                 max_abs_ay_front_g=float("nan") if a is None else float(np.max(np.abs(a)) / G_M_S2)), by_speed
 
 

@@ -12,7 +12,7 @@ against their values, the gap curve of the best point against the start), and th
 as a folder that load_case reads (case/).
 
     python -m experiments.identify_case [--targets FILE] [--parameters FILE] [--case DIR] [--budget N]
-                                        [--out DIR] [--resume] [--quick]
+                                        [--out DIR] [--resume] [--quick] [--assess [--points FILE]]
 """
 
 from __future__ import annotations
@@ -39,6 +39,10 @@ def main(argv=None):
     p.add_argument("--resume", action="store_true", help="continue the checkpoint in --out")
     p.add_argument("--assess", action="store_true",
                    help="no search: the case as it is against the targets on the validation tracks (assess.json)")
+    p.add_argument("--points", type=Path, default=None, metavar="FILE",
+                   help="with --assess: also named variants of the case, {\"points\": {name: {path: factor}}}")
+    p.add_argument("--validation-first-seed", type=int, default=200_000, metavar="N",
+                   help="first fresh track seed (default %(default)s; the search seeds must stay below it)")
     a = p.parse_args(argv)
     _cli.check(p, a)
     if a.popsize < 2 or a.budget < a.popsize:
@@ -51,9 +55,14 @@ def main(argv=None):
 
     a.targets = a.targets or identify.DEFAULT_TARGETS
     a.parameters = a.parameters or identify.DEFAULT_PARAMETERS
+    if not 0 <= a.validation_first_seed <= 2**32 - a.validation_tracks:
+        p.error(f"--validation-first-seed {a.validation_first_seed}: expected seeds inside 0..2**32-1")
+    if a.points is not None and not a.assess:
+        p.error("--points: only with --assess")
     try:
         evaluation, targets = identify.load_targets(a.targets)
         parameters = identify.load_parameters(a.parameters)
+        points = None if a.points is None else identify.load_points(a.points)
     except ValueError as err:
         p.error(str(err))
     checkpoint = a.out / "checkpoint.pkl"
@@ -61,9 +70,9 @@ def main(argv=None):
         p.error(f"--out {a.out}: holds a checkpoint of an earlier search; pass --resume to continue it or "
                 "choose another --out")
     if a.search_tracks is not None:
-        if a.search_tracks < 2 or evaluation.first_seed + a.search_tracks > 200_000:
+        if a.search_tracks < 2 or evaluation.first_seed + a.search_tracks > a.validation_first_seed:
             p.error(f"--search-tracks {a.search_tracks}: expected 2 or more, with the search seeds "
-                    f"({evaluation.first_seed}..) below the validation seeds (200000..)")
+                    f"({evaluation.first_seed}..) below the validation seeds ({a.validation_first_seed}..)")
         evaluation = evaluation.with_tracks(a.search_tracks, evaluation.first_seed)
     if a.quick:
         evaluation = evaluation.with_tracks(4, evaluation.first_seed)
@@ -74,10 +83,10 @@ def main(argv=None):
 
     case = jaxsled.load_case(a.case_folder)
     if a.assess:
-        return assess(a, case, targets, evaluation)
+        return assess(a, case, targets, evaluation, points)
     result, best_case, start_case = identify.job(
         case, parameters, targets, evaluation, a.budget, checkpoint, validation_tracks=a.validation_tracks,
-        validation_gaps_mm=VALIDATION_GAPS_MM, popsize=a.popsize, sigma0=a.sigma, seed=a.seed, resume=a.resume,
+        validation_first_seed=a.validation_first_seed, validation_gaps_mm=VALIDATION_GAPS_MM, popsize=a.popsize, sigma0=a.sigma, seed=a.seed, resume=a.resume,
         log=_cli.log_fn(a))
     prov = records.provenance(a.case_folder, case.name, seeds=evaluation.seeds, targets_file=a.targets.name,
                               parameters_file=a.parameters.name)
@@ -91,23 +100,28 @@ def main(argv=None):
           f"fresh tracks; {result['evaluations']} points in {result['search_wall_s']:.0f} s; wrote {a.out}")
 
 
-def assess(a, case, targets, evaluation):
-    """--assess: the case's statistics and residuals on the validation tracks, written to assess.json."""
+def assess(a, case, targets, evaluation, points=None):
+    """--assess: the case's statistics and residuals on the validation tracks (and those of --points
+    variants), written to assess.json."""
     from jaxsled import identify, records
 
-    val = identify.validation_evaluation(evaluation, a.validation_tracks, gaps_mm=VALIDATION_GAPS_MM)
-    row = identify.assess(case, targets, val, log=_cli.log_fn(a))
-    records.write_json(a.out / "assess.json", dict(assessment=row, validation_evaluation=dict(
-        tracks=val.tracks, first_seed=val.first_seed, gaps_mm=list(VALIDATION_GAPS_MM),
-        diagnostic_tracks=val.diagnostic_tracks)), records.provenance(a.case_folder, case.name, seeds=val.seeds,
-                                                                     targets_file=a.targets.name))
-    for r in row["residuals"]:
-        se = "" if r["se"] is None else f" +- {r['se']:.3g}"
-        print(f"{r['statistic']:26s} {r['value']:.4g}{se}  target {r['target']}  residual {r['residual']:+.2f}")
-    print("gap curve [g]:", " ".join(f"{g:.2f} mm {m:.1f}" for g, m in zip(row["curves"]["gap_mm"],
-                                                                            row["curves"]["gap_mean_g"])))
-    print(f"loss {row['loss']:.4g} on {val.tracks} tracks from seed {val.first_seed}; wrote {a.out / 'assess.json'}")
-    return row
+    val = identify.validation_evaluation(evaluation, a.validation_tracks, a.validation_first_seed, VALIDATION_GAPS_MM)
+    rows = identify.assess(case, targets, val, points, log=_cli.log_fn(a))
+    body = dict(assessment=rows) if points is None else dict(
+        assessments=rows, points_file=a.points.name, paths=[q.path for q in points[0]])
+    body["validation_evaluation"] = dict(tracks=val.tracks, first_seed=val.first_seed, gaps_mm=list(VALIDATION_GAPS_MM),
+                                         diagnostic_tracks=val.diagnostic_tracks)
+    records.write_json(a.out / "assess.json", body, records.provenance(a.case_folder, case.name, seeds=val.seeds,
+                                                                       targets_file=a.targets.name))
+    for row in [rows] if points is None else rows:
+        print(f"--- {row['point']}: loss {row['loss']:.4g}")
+        for r in row["residuals"]:
+            se = "" if r["se"] is None else f" +- {r['se']:.3g}"
+            print(f"{r['statistic']:26s} {r['value']:.4g}{se}  target {r['target']}  residual {r['residual']:+.2f}")
+        print("gap curve [g]:", " ".join(f"{g:.2f} mm {m:.1f}" for g, m in zip(row["curves"]["gap_mm"],
+                                                                                row["curves"]["gap_mean_g"])))
+    print(f"{val.tracks} tracks from seed {val.first_seed}; wrote {a.out / 'assess.json'}")
+    return rows
 
 
 if __name__ == "__main__":

@@ -372,16 +372,9 @@ def search(case, parameters, targets, evaluation, budget, checkpoint, x0=None, s
         t = time.perf_counter()
         opt.reseed_rng(int(seed) * 1_000_003 + gen)  # deterministic by (seed, generation): resumes bit for bit
         us = np.array([opt.ask() for _ in range(opt.population_size)])
-        xs = np.array([[p.to_value(ui) for p, ui in zip(parameters, u)] for u in us])
-        raw = evaluate_points(case, parameters, xs, evaluation, speed_wins, scheme)
-        st = statistics(raw, evaluation, speed_wins)
-        sols = []
-        for u, x, s in zip(us, xs, st):
-            lv, rows = loss(s, targets, evaluation.tracks)
-            record.append(dict(generation=gen, u=u.tolist(), x=x.tolist(), loss=lv, residuals=rows,
-                               stats=None if s is None else {kk: list(vv) for kk, vv in s["stats"].items()},
-                               curves=None if s is None else s["curves"]))
-            sols.append((u, lv if np.isfinite(lv) else 1e12))
+        entries, _ = evaluate_record(case, parameters, us, targets, evaluation, speed_wins, scheme, gen)
+        record.extend(entries)
+        sols = [(u, e["loss"] if np.isfinite(e["loss"]) else 1e12) for u, e in zip(us, entries)]
         opt.tell(sols)
         gen += 1
         done_now += 1
@@ -390,6 +383,24 @@ def search(case, parameters, targets, evaluation, budget, checkpoint, x0=None, s
         log(f"[identify] generation {gen}: {len(sols)} points in {time.perf_counter() - t:.1f} s; "
             f"best this generation {min(s[1] for s in sols):.3g}, overall {best['loss']:.3g}")
     return record
+
+
+def to_values(parameters, us):
+    """SI values (or factors) (P, k) of unit coordinates us (P, k)."""
+    return np.array([[p.to_value(ui) for p, ui in zip(parameters, u)] for u in np.atleast_2d(us)])
+
+
+def evaluate_record(case, parameters, us, targets, evaluation, speed_wins, scheme, generation):
+    """One batched evaluation of unit points us (P, k): (record entries with statistics and loss, raw output)."""
+    xs = to_values(parameters, us)
+    raw = evaluate_points(case, parameters, xs, evaluation, speed_wins, scheme)
+    entries = []
+    for u, x, s in zip(us, xs, statistics(raw, evaluation, speed_wins)):
+        lv, rows = loss(s, targets, evaluation.tracks)
+        entries.append(dict(generation=generation, u=np.asarray(u).tolist(), x=x.tolist(), loss=lv, residuals=rows,
+                            stats=None if s is None else {kk: list(vv) for kk, vv in s["stats"].items()},
+                            curves=None if s is None else s["curves"]))
+    return entries, raw
 
 
 def best_point(record):
@@ -490,12 +501,41 @@ def assess_points(case, parameters, points, targets, evaluation, speed_wins):
     return out
 
 
-def assess(case, targets, evaluation, log=print):
-    """A case as it is against targets on the evaluation's seeds: {loss, residuals, stats, curves}."""
+def load_points(path):
+    """Named variants of a case from a points file {"points": {name: {path: factor, ...}, ...}}: each
+    value multiplies the case's values at its path (`params` paths; factor 1 for paths not named).
+    Returns ([Parameter] over every path named, {name: [factor per parameter]})."""
+    path = Path(path)
+    spec = records.read_json(path, "points")
+    try:
+        validate.check_keys("points file", spec, ("points", "description"))
+        pts = spec.get("points")
+        if not isinstance(pts, dict) or not pts:
+            raise ValueError("points: expected a non-empty object {name: {path: factor}}")
+        for name, pt in pts.items():
+            if not isinstance(pt, dict):
+                raise ValueError(f"points[{name!r}]: expected an object {{path: factor}}")
+            for k, v in pt.items():
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
+                    raise ValueError(f"points[{name!r}][{k!r}] = {v!r}; expected a factor > 0")
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from None
+    paths = sorted({k for pt in pts.values() for k in pt})
+    parameters = [params.Parameter(k, 1e-6, 1e6, log=True, relative=True) for k in paths]
+    return parameters, {name: [float(pt.get(k, 1.0)) for k in paths] for name, pt in pts.items()}
+
+
+def assess(case, targets, evaluation, points=None, log=print):
+    """A case as it is against targets on the evaluation's seeds: {loss, residuals, stats, curves}; with
+    points = (parameters, {name: x}) (from `load_points`), a list of those rows, the case first as "case"."""
+    parameters, named = ([], {}) if points is None else points
+    start = prepare_case(case, parameters)  # the variants' paths checked before any compile
     wins = run_speed_windows(case, evaluation)
-    log(f"[identify] assessing {case.name!r} on {evaluation.tracks} tracks from seed {evaluation.first_seed}, "
-        f"{len(evaluation.gaps_m)} gaps + {len(wins)} speed windows")
-    return assess_points(case, [], {"case": []}, targets, evaluation, wins)[0]
+    log(f"[identify] assessing {case.name!r}{'' if points is None else f' and {len(named)} variants'} on "
+        f"{evaluation.tracks} tracks from seed {evaluation.first_seed}, {len(evaluation.gaps_m)} gaps + {len(wins)} "
+        "speed windows")
+    rows = assess_points(start, parameters, {"case": [1.0] * len(parameters), **named}, targets, evaluation, wins)
+    return rows[0] if points is None else rows
 
 
 def job(case, parameters, targets, evaluation, budget, checkpoint, validation_tracks=128, validation_first_seed=200_000,

@@ -240,14 +240,30 @@ def test_identify_case_quick(tmp_path):
     assert isinstance(case.spectrum, BandSpectrum) and case.aero_fluctuation is not None
     with pytest.raises(SystemExit):  # the checkpoint is there: a second run must say --resume
         identify_case.main(["--quick", "--out", str(tmp_path)])
-    # --assess: the identified case folder as it is, against the same targets, no search
-    identify_case.main(["--quick", "--assess", "--case", str(tmp_path / "case"), "--out", str(tmp_path / "assess")])
+    # --assess: the identified case folder as it is and a variant of it, against the same targets, no search
+    pts = tmp_path / "points.json"
+    pts.write_text(json.dumps({"points": {"K x2": {"slippers.stiffness": 2.0}}}))
+    identify_case.main(["--quick", "--assess", "--case", str(tmp_path / "case"), "--points", str(pts),
+                        "--out", str(tmp_path / "assess")])
     got = json.loads((tmp_path / "assess" / "assess.json").read_text())
-    rows = got["assessment"]["residuals"]
+    case_row, variant = got["assessments"]
+    assert (case_row["point"], variant["point"], got["paths"]) == ("case", "K x2", ["slippers.stiffness"])
+    rows = case_row["residuals"]
     assert [r["statistic"] for r in rows] == [t["statistic"] for t in out["targets"]]
-    assert got["validation_evaluation"]["tracks"] == 4 and len(got["assessment"]["curves"]["gap_mean_g"]) == 7
-    assert got["provenance"]["case"]["folder_name"] == "case" and np.isfinite(got["assessment"]["loss"])
+    assert got["validation_evaluation"]["tracks"] == 4 and len(case_row["curves"]["gap_mean_g"]) == 7
+    assert got["provenance"]["case"]["folder_name"] == "case" and np.isfinite(case_row["loss"])
+    assert case_row["stats"]["pressure_rms_mach5_MPa"] != variant["stats"]["pressure_rms_mach5_MPa"]
     assert not (tmp_path / "assess" / "checkpoint.pkl").exists()
+
+
+@pytest.mark.parametrize("spec, message", [({"pts": {}}, "unknown key"), ({"points": {}}, "non-empty"),
+                                           ({"points": {"a": {"slippers.stiffness": -1}}}, "expected a factor > 0"),
+                                           ({"points": {"a": {"slippers.stiffness": "2"}}}, "expected a factor > 0")])
+def test_bad_points_files(tmp_path, spec, message):
+    f = tmp_path / "p.json"
+    f.write_text(json.dumps(spec))
+    with pytest.raises(ValueError, match=message):
+        identify.load_points(f)
 
 
 @pytest.mark.parametrize("seeds, message", [([1.7], "1.7 is not an integer"), ([-1], "-1 is outside 0..2\\*\\*32-1"),

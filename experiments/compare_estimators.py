@@ -38,12 +38,12 @@ def main(argv=None):
     space = design.Space.build(("gap_m",))
     ref_seeds = np.arange(5000, 5000 + n_ref)
     seeds = np.arange(1000, 1000 + n)
-    estimators = {
-        "pathwise (whole window)": (design.pathwise_gradient, {}, max(2, n // 4)),
-        "truncated (2 ms)": (design.truncated_gradient, {"horizon_s": 0.002}, n),
-        "truncated (10 ms)": (design.truncated_gradient, {"horizon_s": 0.010}, n),
-        "smoothed (sigma 0.2, 4 directions)": (design.smoothed_gradient, {"sigma": 0.2, "directions": 4}, n),
-        f"finite difference (h {a.h})": (design.fd_gradient, {"h": a.h}, n),
+    estimators = {  # name: (estimator, tracks)
+        "pathwise (whole window)": (design.Pathwise(), max(2, n // 4)),
+        "truncated (2 ms)": (design.Pathwise(horizon_s=0.002), n),
+        "truncated (10 ms)": (design.Pathwise(horizon_s=0.010), n),
+        "smoothed (sigma 0.2, 4 directions)": (design.Smoothed(sigma=0.2, directions=4, key=0), n),
+        f"finite difference (h {a.h})": (design.FiniteDifference(h=a.h), n),
     }
     rows = []
     for g in a.gaps_mm:
@@ -51,10 +51,10 @@ def main(argv=None):
         ref = design.fd_gradient(case, space, u, ref_seeds, h=a.h, window=window)
         print(f"[compare_estimators] gap {g} mm: reference {ref.grad[0]:.2f} +- {ref.se[0]:.2f} g/u "
               f"({ref.windows} windows)", flush=True)
-        for name, (fn, kw, k) in estimators.items():
-            fn(case, space, u, seeds[:k], window=window, **kw)  # compile
+        for name, (estimator, k) in estimators.items():
+            estimator(case, space, u, seeds[:k], window=window)  # compile
             t = time.perf_counter()
-            est = fn(case, space, u, seeds[:k], window=window, **kw)
+            est = estimator(case, space, u, seeds[:k], window=window)
             wall = time.perf_counter() - t
             bias = float(est.grad[0] - ref.grad[0])
             comb = float(np.hypot(est.se[0], ref.se[0]))

@@ -133,9 +133,9 @@ def main(argv=None):
         + f" (budget {budget} windows), start " + ", ".join(f"{n} = {v:.4g}" for n, v in
                                                              zip(space.names, np.asarray(space.to_si(u0)))))
     t = time.perf_counter()
-    kw = dict(directions=directions, sigma=0.2) if a.estimator == "smoothed" else {}
-    history = design.optimise(case, space, u0, opt_seeds, estimator=a.estimator, iterations=a.iterations,
-                              window=window, log=log, **kw)
+    estimator = design.Smoothed(sigma=0.2, directions=directions) if a.estimator == "smoothed" else a.estimator
+    history = design.optimise(case, space, u0, opt_seeds, estimator=estimator, iterations=a.iterations,
+                              window=window, log=log)
     opt_wall = time.perf_counter() - t
     opt_windows = int(sum(h.get("windows", 0) for h in history))
     if opt_windows > budget:

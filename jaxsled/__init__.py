@@ -6,11 +6,11 @@ building a case; building one without it is an error that says so.
 """
 
 from .case import Case, Slippers, WearProfile, builtin_cases, load_case
-from .contact import ExactContact, SmoothContact
+from .contact import AbstractContact, ExactContact, SmoothContact
 from .friction import ConstantFriction, PVFriction
 from .runtime import enable_float64
 from .solve import SimulationError, simulate
 from .track import TrackProfile, TrackSpectrum
 
-__all__ = ["Case", "Slippers", "WearProfile", "builtin_cases", "load_case", "ExactContact", "SmoothContact",
+__all__ = ["Case", "Slippers", "WearProfile", "builtin_cases", "load_case", "AbstractContact", "ExactContact", "SmoothContact",
            "ConstantFriction", "PVFriction", "enable_float64", "SimulationError", "simulate", "TrackProfile", "TrackSpectrum"]

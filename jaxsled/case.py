@@ -17,7 +17,7 @@ import numpy as np
 
 from . import params, records, validate
 from .runtime import require_float64
-from .contact import ExactContact, SmoothContact
+from .contact import AbstractContact, ExactContact, SmoothContact
 from .friction import AbstractFriction, ConstantFriction, PVFriction
 from .loads import G_M_S2, AeroFluctuation, Loads, Table
 from .track import BandSpectrum, TrackProfile, TrackSpectrum, synthesize
@@ -116,7 +116,7 @@ class WearProfile(eqx.Module):
 class Case(eqx.Module):
     """Everything one simulation needs, SI units throughout.
 
-    contact: ExactContact (Eq. 7) or SmoothContact(width_m); friction: a friction law;
+    contact: a contact law (contact.AbstractContact: ExactContact (Eq. 7), SmoothContact(width_m)); friction: a friction law;
     friction_v_reg_m_s: sliding speed [m/s] over which the friction sign is regularised (tanh);
     t_end_s: end of the powered run [s] (the paper's t_total).
     """
@@ -125,7 +125,7 @@ class Case(eqx.Module):
     loads: Loads
     track: TrackProfile
     friction: AbstractFriction = ConstantFriction(0.2)
-    contact: ExactContact | SmoothContact = ExactContact()
+    contact: AbstractContact = ExactContact()
     wear: WearProfile = eqx.field(default_factory=WearProfile.none)
     gravity_m_s2: float = G_M_S2
     friction_v_reg_m_s: float = 0.01
@@ -137,6 +137,9 @@ class Case(eqx.Module):
 
     def __check_init__(self):
         require_float64(f"case {self.name!r}")
+        if not isinstance(self.contact, AbstractContact):
+            raise TypeError(f"case {self.name!r}: contact = {self.contact!r}; expected a contact law, an instance of "
+                            "jaxsled.contact.AbstractContact (ExactContact(), SmoothContact(width_m))")
         ys = self.loads.mass_properties.ys
         if self.mount is not None and isinstance(self.mount.mass_kg, (int, float)) and not isinstance(
                 ys, jax.core.Tracer):

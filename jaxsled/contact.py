@@ -6,9 +6,13 @@ damping c [N s/m], DMAX [m], force [N].
 
 from __future__ import annotations
 
+import abc
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+
+from .validate import concrete_fields
 
 
 def step3(x, x0, h0, x1, h1):
@@ -61,7 +65,17 @@ def static_sag(load_N, K, e):
     return (load_N / K) ** (1.0 / e)
 
 
-class ExactContact(eqx.Module):
+class AbstractContact(eqx.Module):
+    """A normal contact law: `force(d, d_dot, K, e, c, dmax)` [N] for penetration d [m] and its rate
+    d_dot [m/s], with the slipper's stiffness K [N/m^e], exponent e, damping c [N s/m] and DMAX [m].
+    Subclass it for another law; `two_sided_force` applies it to both faces of the clearance."""
+
+    @abc.abstractmethod
+    def force(self, d, d_dot, K, e, c, dmax):
+        """Normal force [N] (>= 0, zero out of contact)."""
+
+
+class ExactContact(AbstractContact):
     """The exact IMPACT law of Eq. 7 (cubic step, hard max)."""
 
     def force(self, d, d_dot, K, e, c, dmax):
@@ -69,10 +83,13 @@ class ExactContact(eqx.Module):
         return impact_force(d, d_dot, K, e, c, dmax)
 
 
-class SmoothContact(eqx.Module):
+class SmoothContact(AbstractContact):
     """Smoothed IMPACT law (softplus for both max operations) of width width_m [m]; tends to ExactContact as width_m -> 0."""
 
     width_m: float = 1e-7
+
+    def __check_init__(self):
+        concrete_fields(self, positive=("width_m",))
 
     def force(self, d, d_dot, K, e, c, dmax):
         """Normal force [N] for penetration d [m] and rate d_dot [m/s]."""

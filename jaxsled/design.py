@@ -18,11 +18,14 @@ derivative of the expectation. Estimators here:
   the default of `optimise`: the lowest variance per cost of the unbiased estimators measured).
 
 Each returns an `Estimate` with the per-sample mean, its standard error and its cost in simulated
-windows. `optimise` drives optax (Adam, clipped) with an estimator and projects onto the box.
+windows. As Modules holding their settings (subclasses of `AbstractEstimator`): `FiniteDifference`,
+`Smoothed`, `Pathwise` (with horizon_s: truncated). `optimise` drives optax (Adam, clipped) with an
+estimator and projects onto the box.
 """
 
 from __future__ import annotations
 
+import abc
 import time
 
 import equinox as eqx
@@ -31,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from . import dynamics, montecarlo, solve, stats
+from . import dynamics, montecarlo, solve, stats, validate
 from .loads import G_M_S2
 from .montecarlo import DESIGN_FIELDS, Window
 
@@ -264,8 +267,71 @@ def truncated_gradient(case, space, u, seeds, horizon_s=0.005, window=Window(), 
     return pathwise_gradient(case, space, u, seeds, window, scheme, tracks, horizon_s=horizon_s)
 
 
-ESTIMATORS = {"smoothed": smoothed_gradient, "truncated": truncated_gradient, "pathwise": pathwise_gradient,
-              "finite_difference": fd_gradient}
+
+class AbstractEstimator(eqx.Module):
+    """A gradient estimator of the expected window RMS: a small Module holding its settings, called as
+    estimator(case, space, u, seeds, window, scheme, tracks, iteration) -> Estimate. `iteration` is the
+    optimiser's (an estimator that draws random directions may use it as its key)."""
+
+    @abc.abstractmethod
+    def __call__(self, case, space, u, seeds, window=Window(), scheme=None, tracks=None, iteration=0):
+        """The Estimate at unit point u on the track seeds (or the given track segments)."""
+
+
+class FiniteDifference(AbstractEstimator):
+    """`fd_gradient`: central differences of step h in unit coordinates on common tracks."""
+
+    h: float = 0.2
+
+    def __check_init__(self):
+        validate.concrete_fields(self, positive=("h",))
+
+    def __call__(self, case, space, u, seeds, window=Window(), scheme=None, tracks=None, iteration=0):
+        return fd_gradient(case, space, u, seeds, self.h, window, scheme, tracks)
+
+
+class Smoothed(AbstractEstimator):
+    """`smoothed_gradient`: antithetic Gaussian smoothing of radius sigma over `directions` directions,
+    drawn with `key` (None: the optimiser's iteration, fresh directions at every step)."""
+
+    sigma: float = 0.2
+    directions: int = eqx.field(static=True, default=4)
+    key: int | None = eqx.field(static=True, default=None)
+
+    def __check_init__(self):
+        validate.concrete_fields(self, positive=("sigma",))
+        if not (isinstance(self.directions, (int, np.integer)) and self.directions >= 1):
+            raise ValueError(f"Smoothed.directions = {self.directions}; expected an integer >= 1")
+
+    def __call__(self, case, space, u, seeds, window=Window(), scheme=None, tracks=None, iteration=0):
+        key = iteration if self.key is None else self.key
+        return smoothed_gradient(case, space, u, seeds, self.sigma, self.directions, key, window, scheme, tracks)
+
+
+class Pathwise(AbstractEstimator):
+    """`pathwise_gradient`: jax.grad through each window (horizon_s: truncated every horizon_s [s])."""
+
+    horizon_s: float | None = eqx.field(static=True, default=None)
+
+    def __check_init__(self):
+        if self.horizon_s is not None and not (np.isfinite(self.horizon_s) and self.horizon_s > 0):
+            raise ValueError(f"Pathwise.horizon_s = {self.horizon_s}; expected None or a duration > 0 [s]")
+
+    def __call__(self, case, space, u, seeds, window=Window(), scheme=None, tracks=None, iteration=0):
+        return pathwise_gradient(case, space, u, seeds, window, scheme, tracks, self.horizon_s)
+
+
+ESTIMATORS = {"smoothed": Smoothed(), "truncated": Pathwise(horizon_s=0.005), "pathwise": Pathwise(),
+              "finite_difference": FiniteDifference()}  # by name, with their default settings
+
+
+def estimator_from(estimator):
+    """An AbstractEstimator, or one of ESTIMATORS by name."""
+    if isinstance(estimator, AbstractEstimator):
+        return estimator
+    if isinstance(estimator, str) and estimator in ESTIMATORS:
+        return ESTIMATORS[estimator]
+    raise ValueError(f"estimator {estimator!r}; expected an AbstractEstimator or one of {sorted(ESTIMATORS)}")
 
 
 def project(u):
@@ -310,16 +376,16 @@ def minimise(estimate, u0, iterations=12, learning_rate=0.15, clip=1.0, callback
 
 
 def optimise(case, space, u0, seeds, estimator="finite_difference", iterations=12, learning_rate=0.15, clip=1.0,
-             window=Window(), scheme=None, log=print, **estimator_kw):
+             window=Window(), scheme=None, log=print):
     """Minimise the expected window RMS over the box with `minimise` and a gradient estimator.
 
     seeds: 1-D, the same track seeds at every iteration (common random numbers: the optimiser
     minimises the sample-average objective over those tracks); or 2-D (iterations, tracks), fresh
     tracks at each iteration (stochastic approximation: the iterates average the track noise instead
-    of settling on one sample's minimum). Returns a list of per-iteration records (the design in SI
+    of settling on one sample's minimum). estimator: an AbstractEstimator (FiniteDifference(h=0.2),
+    Smoothed(sigma, directions), Pathwise(horizon_s)) or one of ESTIMATORS by name. Returns a list of per-iteration records (the design in SI
     and unit coordinates, objective and its standard error [g], gradient and its standard error)."""
-    if estimator not in ESTIMATORS:
-        raise ValueError(f"optimise: estimator {estimator!r}; expected one of {sorted(ESTIMATORS)}")
+    estimator = estimator_from(estimator)
     if np.shape(u0) != (len(space.names),):
         raise ValueError(f"optimise: u0 has shape {np.shape(u0)}; expected ({len(space.names)},), one unit "
                          f"coordinate per design variable {space.names}")
@@ -330,15 +396,11 @@ def optimise(case, space, u0, seeds, estimator="finite_difference", iterations=1
                          "tracks)")
     rows = seeds if seeds.ndim == 2 else seeds[None]
     tracks = [montecarlo.window_tracks(case, window, r) for r in rows]
-    est_fn = ESTIMATORS[estimator]
     history = []
 
     def estimate(u, it):
-        kw = dict(estimator_kw)
-        if estimator == "smoothed":
-            kw.setdefault("key", it)
         i = it if seeds.ndim == 2 else 0
-        est = est_fn(case, space, u, rows[i], window=window, scheme=scheme, tracks=tracks[i], **kw)
+        est = estimator(case, space, u, rows[i], window=window, scheme=scheme, tracks=tracks[i], iteration=it)
         return est.grad, est
 
     def record(it, u, est):
@@ -377,7 +439,7 @@ def validate_estimator(estimator, case, gaps_mm, fd_slope, fd_se, seeds, tracks,
     sweep's own tracks (common random numbers) it overstates it. Signs are compared where the
     sweep's slope is significant (over 2 SE). Returns a JSON-ready dict."""
     gap_space = Space.build(("gap_m",))
-    est_fn = ESTIMATORS[estimator]
+    est_fn = estimator_from(estimator)
     ests = [est_fn(case, gap_space, gap_space.to_unit([g * 1e-3]), seeds, window=window, tracks=tracks)
             for g in gaps_mm]
     eg, ese = np.array([e.grad[0] for e in ests]), np.array([e.se[0] for e in ests])

@@ -71,9 +71,9 @@ def test_restitution_lankarani_nikravesh_relation():
     v0, e_r = 0.5, 0.9
     chi = contact.ln_damping_from_restitution(K, E, e_r, v0)
 
-    import equinox as eqx
+    from jaxsled.contact import AbstractContact
 
-    class LNContact(eqx.Module):
+    class LNContact(AbstractContact):  # a user's own law: subclass the abstract base
         def force(self, d, d_dot, K, e, c, dmax):
             dp = jnp.where(d > 0, d, 0.0)
             return jnp.where(d > 0, jnp.maximum(K * dp**e * (1 + chi * d_dot), 0.0), 0.0)
@@ -100,3 +100,18 @@ def test_static_sag():
     expected = contact.static_sag(m * G_M_S2 / 3, K, E)
     assert -float(ys[-1, dynamics.Y]) == pytest.approx(expected, rel=1e-3)
     assert abs(float(ys[-1, dynamics.VY])) < 1e-6
+
+
+def test_contact_laws_are_checked(release_case):
+    import dataclasses
+
+    import pytest
+
+    from jaxsled.contact import AbstractContact, SmoothContact
+
+    with pytest.raises(TypeError):
+        AbstractContact()  # abstract: force is not defined
+    with pytest.raises(ValueError, match="SmoothContact.width_m = -1"):
+        SmoothContact(width_m=-1.0)
+    with pytest.raises(TypeError, match="contact = 'exact'; expected a contact law"):
+        dataclasses.replace(release_case, contact="exact")

@@ -75,8 +75,8 @@ def test_optimiser_lowers_the_real_objective(release_case):
     sp = design.Space.build(("damping",))
     seeds = [21, 22, 23]
     window = montecarlo.Window(duration_s=0.03, settle_s=0.01)
-    hist = design.optimise(release_case, sp, [0.1], seeds, estimator="finite_difference", iterations=4,
-                           learning_rate=0.2, window=window, log=lambda m: None, h=0.05)
+    hist = design.optimise(release_case, sp, [0.1], seeds, estimator=design.FiniteDifference(h=0.05), iterations=4,
+                           learning_rate=0.2, window=window, log=lambda m: None)
     start, end = hist[0]["u"], hist[-1]["u"]
     res = montecarlo.evaluate(release_case, sp.designs(np.array([start, end])), seeds, window)
     assert res.mean_g[1] < res.mean_g[0]
@@ -120,3 +120,15 @@ def test_optimise_takes_fresh_tracks_per_iteration(release_case):
         est = design.fd_gradient(release_case, sp, np.array(hist[it]["u"]), row, window=window)
         assert hist[it]["grad"] == est.grad.tolist() and hist[it]["objective_g"] == est.objective_g
     assert hist[0]["objective_g"] != hist[1]["objective_g"]
+
+
+def test_estimator_modules_check_their_settings():
+    with pytest.raises(ValueError, match="FiniteDifference.h = -0.1"):
+        design.FiniteDifference(h=-0.1)
+    with pytest.raises(ValueError, match="Smoothed.directions = 0"):
+        design.Smoothed(directions=0)
+    with pytest.raises(ValueError, match="Pathwise.horizon_s = 0"):
+        design.Pathwise(horizon_s=0.0)
+    with pytest.raises(ValueError, match="expected an AbstractEstimator or one of"):
+        design.estimator_from("finite_differences")
+    assert design.estimator_from("truncated") == design.Pathwise(horizon_s=0.005)

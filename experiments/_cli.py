@@ -77,3 +77,27 @@ def start(a=None, devices="cores"):
 def log_fn(a):
     """print, or nothing with --quiet."""
     return (lambda *args, **kw: None) if getattr(a, "quiet", False) else (lambda *args, **kw: print(*args, flush=True))
+
+
+def single_stream(main):
+    """The command-line entry point of a job made of single integration streams (whole runs): pin the
+    process to one core before JAX starts, then run main(argv). XLA's CPU runtime runs one stream
+    about 2.8x faster on one core than spread over several (the paper run on the release case: 4.1 s
+    pinned against 11.7 s unpinned, with or without host devices, on 2 cores; docs/results.md).
+    Only the command line pins: main() called from Python (a notebook, a test) changes nothing, and
+    where the platform cannot pin a note says so and the job runs with XLA's default threads."""
+
+    def entry(argv=None):
+        import sys
+
+        from jaxsled import runtime
+
+        if not runtime.can_pin():
+            print("[jaxsled] note: this platform cannot pin a process to one core (os.sched_setaffinity); whole "
+                  "runs use XLA's default threads", file=sys.stderr)
+        elif not runtime.backend_started():
+            runtime.pin(1)
+        return main(argv)
+
+    return entry
+

@@ -1,26 +1,24 @@
-"""Benchmark the solver schemes on the built-in paper case; writes benchmark.json.
+"""Benchmark the solver schemes on a case (default: the built-in paper case); writes benchmark.json.
 
 For each scheme: compile time (first call less the second) and wall time of the whole 9.475 s
-paper run, timed on its second call (one process pinned to one core), microseconds per step, steps taken; windows per second for batches of 1, 32 and
-128 Mach-5 windows (montecarlo.Window(): 0.2 s centred on 1700 m/s, different track seeds) spread over both cores (one
-pinned process per core, half the batch each); and accuracy: the ensemble-mean RMS front a_y
-over 32 seeds with its standard error, against RK4 at dt = 1e-6 s on the same seeds; the wear
-surrogate's cost per speed point and for h(s) of a whole run, and the two-pass workflow against one
-forward run; the Monte-Carlo evaluator (montecarlo.evaluate, 9 gaps x 32 tracks, one vmap per
-core). Timings are medians of --repeats calls after a compile call.
-Runs whose projected cost exceeds --budget-s are skipped and recorded as such.
+paper run, timed on its second call on one device (one core), microseconds per step, steps taken;
+windows per second for batches of 1, 32 and 128 Mach-5 windows (montecarlo.Window(): 0.2 s
+centred on 1700 m/s, different track seeds) in one montecarlo.evaluate call split over the local
+devices (one XLA host device per allowed core, see experiments/_cli.py); and accuracy: the
+ensemble-mean RMS front a_y over --accuracy-seeds seeds with its standard error, against RK4 at
+dt = 1e-6 s on the same seeds; the wear surrogate's cost per speed point and for h(s) of a whole
+run, and the two-pass workflow against one forward run; the Monte-Carlo evaluator
+(montecarlo.evaluate, 9 gaps x 32 tracks). Timings are medians of --repeats calls after a compile
+call. Runs whose projected cost exceeds --budget-s are skipped and recorded as such.
 
-    python -m experiments.benchmark [--out DIR] [--schemes rk4 symplectic_euler tsit5 kvaerno5]
+    python -m experiments.benchmark [--case NAME|DIR] [--out DIR] [--schemes rk4 symplectic_euler ...]
 """
 
 from __future__ import annotations
 
-import argparse
-import multiprocessing as mp
 import os
 import platform
 import time
-from pathlib import Path
 
 from experiments import _cli
 
@@ -59,57 +57,13 @@ def _median_time(fn, n):
     return float(np.median([_timed(fn)[1] for _ in range(n)]))
 
 
-def _worker(core, task, queue):
-    os.sched_setaffinity(0, {core})
-    import numpy as np
-
-    import jaxsled
-    from jaxsled import montecarlo as mc
-    from jaxsled import runtime
-
-    runtime.enable_float64()
-    case = jaxsled.load_case("dang2022")
-    scheme = make_scheme(task["scheme"])
-    repeats = task.get("repeats", 1)
-
-    if task["kind"] == "grid":
-        gaps = {"gap_m": np.linspace(1e-3, 3e-3, task["designs"])}
-        w = mc.Window()
-        tracks = mc.window_tracks(case, w, task["seeds"])
-        _, first = _timed(lambda: mc.evaluate(case, gaps, task["seeds"], w, scheme, tracks))
-        walls = [_timed(lambda: mc.evaluate(case, gaps, task["seeds"], w, scheme, tracks))[1] for _ in range(repeats)]
-        queue.put(dict(core=core, first_call_s=first, steady_s=float(np.median(walls))))
-        return
-    if task["kind"] == "wear":
-        queue.put(dict(core=core, **_wear_costs(case, scheme, repeats)))
-        return
-    if task["kind"] == "full":
-        sol, first = _timed(lambda: jaxsled.simulate(case, scheme=scheme))  # compile and first run
-        walls = [_timed(lambda: jaxsled.simulate(case, scheme=scheme))[1] for _ in range(repeats)]
-        wall = float(np.median(walls))
-        steps = int(sol.num_steps)
-        queue.put(dict(core=core, compile_s=first - wall, first_call_s=first, wall_s=wall, wall_s_repeats=walls,
-                       steps=steps, us_per_step=wall / steps * 1e6,
-                       max_velocity_m_s=float(np.max(np.asarray(sol.ys)[:, 1])), runtime=runtime.describe()))
-        return
-    seeds = task["seeds"]
-    w = mc.Window()
-    tracks = mc.window_tracks(case, w, seeds)
-    _, first = _timed(lambda: mc.window_rms_g(case, w, seeds, scheme=scheme, tracks=tracks))
-    runs = [_timed(lambda: mc.window_rms_g(case, w, seeds, scheme=scheme, tracks=tracks)) for _ in range(repeats)]
-    steady = float(np.median([r[1] for r in runs]))
-    queue.put(dict(core=core, first_call_s=first, steady_s=steady, rms_g=[float(r) for r in runs[0][0]]))
-
-
-def _wear_costs(case, scheme, repeats):
+def _wear_costs(case, folder, scheme, repeats):
     """Cost of the wear surrogate (per speed point, h(s) of a whole run) and of the two-pass workflow."""
     import numpy as np
 
     import jaxsled
     from jaxsled import wear, workflow
-    from jaxsled.case import DATA_DIR
-
-    sur = wear.load_case_surrogate(DATA_DIR / "dang2022")
+    sur = wear.load_case_surrogate(folder)
     quiet = lambda m: None  # noqa: E731
 
     sol = jaxsled.simulate(case, scheme=scheme)
@@ -126,38 +80,58 @@ def _wear_costs(case, scheme, repeats):
                      "statistics, friction fit, wear), without figures")
 
 
-def run_parallel(tasks):
-    """Run tasks concurrently, task k pinned to core k; returns their results in order."""
-    ctx = mp.get_context("spawn")
-    queue = ctx.Queue()
-    cores = sorted(os.sched_getaffinity(0))
-    procs = [ctx.Process(target=_worker, args=(cores[k % len(cores)], t, queue)) for k, t in enumerate(tasks)]
-    for p in procs:
-        p.start()
-    results = [queue.get() for _ in procs]
-    for p in procs:
-        p.join()
-        if p.exitcode != 0:
-            raise RuntimeError(f"benchmark worker exited with {p.exitcode}")
-    return sorted(results, key=lambda r: r["core"])
+def full_run(case, scheme, repeats):
+    """Compile time and median wall time of the whole paper run on one device (one core)."""
+    import numpy as np
+
+    import jaxsled
+    from jaxsled import runtime
+
+    sol, first = _timed(lambda: jaxsled.simulate(case, scheme=scheme))  # compile and first run
+    walls = [_timed(lambda: jaxsled.simulate(case, scheme=scheme))[1] for _ in range(repeats)]
+    wall = float(np.median(walls))
+    steps = int(sol.num_steps)
+    return dict(compile_s=first - wall, first_call_s=first, wall_s=wall, wall_s_repeats=walls, steps=steps,
+                us_per_step=wall / steps * 1e6, max_velocity_m_s=float(np.max(np.asarray(sol.ys)[:, 1])),
+                runtime=runtime.describe())
 
 
-def windows(scheme, batch, n_cores, repeats=1):
-    seeds = list(range(batch))
-    parts = [seeds[k::n_cores] for k in range(n_cores)] if batch >= n_cores else [seeds]
-    res = run_parallel([dict(kind="windows", scheme=scheme, seeds=p, repeats=repeats) for p in parts])
-    steady = max(r["steady_s"] for r in res)
-    rms = [None] * batch
-    for p, r in zip(parts, res):
-        for s, v in zip(p, r["rms_g"]):
-            rms[s] = v
-    return dict(batch=batch, processes=len(parts), compile_plus_first_s=max(r["first_call_s"] for r in res),
-                steady_s=steady, windows_per_s=batch / steady), rms
+def windows(case, scheme, batch, repeats=1):
+    """Mach-5 windows of `batch` track seeds in one montecarlo.evaluate call, split over the local devices."""
+    import jax
+    import numpy as np
+
+    from jaxsled import montecarlo as mc
+
+    seeds = np.arange(batch)
+    w = mc.Window()
+    tracks = mc.window_tracks(case, w, seeds)
+    run = lambda: mc.evaluate(case, None, seeds, w, scheme, tracks).values_g[0]  # noqa: E731
+    rms, first = _timed(run)
+    steady = float(np.median([_timed(run)[1] for _ in range(repeats)]))
+    return dict(batch=batch, devices=len(jax.devices()), compile_plus_first_s=first, steady_s=steady,
+                windows_per_s=batch / steady), rms
+
+
+def grid(case, scheme, designs, tracks, repeats):
+    """montecarlo.evaluate over designs x tracks (gaps 1-3 mm), split over the local devices."""
+    import numpy as np
+
+    from jaxsled import montecarlo as mc
+
+    gaps = {"gap_m": np.linspace(1e-3, 3e-3, designs)}
+    seeds = np.arange(tracks)
+    w = mc.Window()
+    segs = mc.window_tracks(case, w, seeds)
+    run = lambda: mc.evaluate(case, gaps, seeds, w, scheme, segs)  # noqa: E731
+    _, first = _timed(run)
+    steady = float(np.median([_timed(run)[1] for _ in range(repeats)]))
+    return dict(designs=designs, tracks=tracks, steady_s=steady, windows_per_s=designs * tracks / steady,
+                compile_plus_first_s=first)
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", type=Path, default=Path("out/benchmark"))
+    p = _cli.parser(__doc__, "out/benchmark", quick=False)
     p.add_argument("--schemes", nargs="+", default=list(SCHEMES), choices=SCHEMES)
     p.add_argument("--budget-s", type=float, default=120.0, help="skip runs projected to take longer (default 120)")
     p.add_argument("--repeats", type=int, default=3, help="timed repeats after the compile call; medians (default 3)")
@@ -166,46 +140,52 @@ def main(argv=None):
                    help="seeds of the accuracy comparison (default %(default)s); a number that is not one of the "
                         "window batches runs as an extra batch")
     a = p.parse_args(argv)
+    _cli.check(p, a)
+    if a.repeats < 1 or a.accuracy_seeds < 2 or not a.budget_s > 0:
+        p.error(f"--repeats {a.repeats}, --accuracy-seeds {a.accuracy_seeds}, --budget-s {a.budget_s}: expected "
+                "repeats >= 1, at least 2 accuracy seeds and a budget > 0")
+    n_devices = _cli.start(a)  # one XLA host device per allowed core, single-threaded operations on each
     import numpy as np
 
-    a.out.mkdir(parents=True, exist_ok=True)
-    n_cores = len(os.sched_getaffinity(0))
+    import jaxsled
+    from jaxsled import records
     from jaxsled.montecarlo import Window
 
-    from jaxsled import records
-    from jaxsled.case import case_folder
-
-    _cli.start(devices=None)  # float64 here; each worker process sets its own threads and device
-    prov = records.provenance(case_folder("dang2022"), "dang2022")
+    case = jaxsled.load_case(a.case_folder)
+    prov = records.provenance(a.case_folder, case.name)
     w = Window()
-    record = dict(machine=dict(platform=platform.platform(), processor=platform.processor(), cores=n_cores,
-                               threads="one process per core, each pinned with sched_setaffinity; "
-                                       "XLA default flags; one CPU device per process"),
-                  window={k: getattr(w, k) for k in ("t_s", "vx_m_s", "duration_s", "settle_s")}, schemes={})
-    print(f"[benchmark] {n_cores} cores; reference RK4 dt=1e-6 s on {a.accuracy_seeds} seeds", flush=True)
-    ref_stats, ref_rms = windows("reference", a.accuracy_seeds, n_cores)
+    record = dict(machine=dict(platform=platform.platform(), processor=platform.processor(), cores=os.cpu_count(),
+                               devices=n_devices,
+                               threads="one XLA host device per allowed core, single-threaded operations on each; "
+                                       "batches split over the devices with jax.sharding; whole runs on one device"),
+                  case=case.name, window={k: getattr(w, k) for k in ("t_s", "vx_m_s", "duration_s", "settle_s")},
+                  schemes={})
+    log = _cli.log_fn(a)
+    log(f"[benchmark] {case.name}, {n_devices} devices; reference RK4 dt=1e-6 s on {a.accuracy_seeds} seeds")
+    ref_stats, ref_rms = windows(case, make_scheme("reference"), a.accuracy_seeds)
     record["reference"] = dict(scheme="rk4(dt=1e-06)", **ref_stats)
     ref_rms = np.array(ref_rms)
     for name in a.schemes:
         entry = {"scheme": make_scheme(name).name}
-        print(f"[benchmark] {name}: windows", flush=True)
+        log(f"[benchmark] {name}: windows")
         entry["windows"] = []
         rms32 = None
         for batch in BATCHES:
-            if entry["windows"]:
-                last = entry["windows"][-1]
+            measured = [w for w in entry["windows"] if "steady_s" in w]
+            if measured:
+                last = measured[-1]
                 projected = last["steady_s"] * batch / last["batch"] * 1.2
                 if projected > a.budget_s:
                     entry["windows"].append(dict(batch=batch, skipped=f"projected {projected:.0f} s > budget"))
                     continue
-            stats, rms = windows(name, batch, n_cores, a.repeats)
+            stats, rms = windows(case, make_scheme(name), batch, a.repeats)
             entry["windows"].append(stats)
-            print(f"[benchmark]   batch {batch}: {stats['windows_per_s']:.1f} windows/s", flush=True)
+            log(f"[benchmark]   batch {batch}: {stats['windows_per_s']:.1f} windows/s")
             if batch == a.accuracy_seeds:
                 rms32 = np.array(rms)
         if rms32 is None:
-            print(f"[benchmark]   accuracy batch of {a.accuracy_seeds} seeds", flush=True)
-            rms32 = np.array(windows(name, a.accuracy_seeds, n_cores)[1])
+            log(f"[benchmark]   accuracy batch of {a.accuracy_seeds} seeds")
+            rms32 = np.array(windows(case, make_scheme(name), a.accuracy_seeds)[1])
         if rms32 is not None:
             d = rms32 - ref_rms
             mean, ref_mean = float(rms32.mean()), float(ref_rms.mean())
@@ -222,29 +202,22 @@ def main(argv=None):
         if projected_full > a.budget_s:
             entry["full_run"] = dict(skipped=f"projected {projected_full:.0f} s > budget from the batch-1 window")
         else:
-            print(f"[benchmark] {name}: whole paper run", flush=True)
-            entry["full_run"] = run_parallel([dict(kind="full", scheme=name, repeats=a.repeats)])[0]
-            print(f"[benchmark]   {entry['full_run']['wall_s']:.2f} s, {entry['full_run']['us_per_step']:.2f} us/step",
-                  flush=True)
+            log(f"[benchmark] {name}: whole paper run")
+            entry["full_run"] = full_run(case, make_scheme(name), a.repeats)
+            log(f"[benchmark]   {entry['full_run']['wall_s']:.2f} s, {entry['full_run']['us_per_step']:.2f} us/step")
         record["schemes"][name] = entry
         records.write_json(a.out / "benchmark.json", record, prov)
-    print("[benchmark] Monte-Carlo evaluator: 9 gaps x 32 tracks (designs x tracks in one vmap per core)", flush=True)
-    seeds = list(range(32))
-    parts = [seeds[k::n_cores] for k in range(n_cores)]
-    res = run_parallel([dict(kind="grid", scheme="symplectic_euler", seeds=p, designs=9, repeats=a.repeats)
-                        for p in parts])
-    steady = max(r["steady_s"] for r in res)
-    record["montecarlo"] = dict(designs=9, tracks=32, processes=len(parts), steady_s=steady,
-                                windows_per_s=9 * 32 / steady, compile_plus_first_s=max(r["first_call_s"] for r in res))
-    print(f"[benchmark]   {record['montecarlo']['windows_per_s']:.1f} windows/s", flush=True)
+    log("[benchmark] Monte-Carlo evaluator: 9 gaps x 32 tracks (designs x tracks in one vmap, split over the devices)")
+    record["montecarlo"] = grid(case, make_scheme("symplectic_euler"), 9, 32, a.repeats)
+    log(f"[benchmark]   {record['montecarlo']['windows_per_s']:.1f} windows/s")
     records.write_json(a.out / "benchmark.json", record, prov)
     if not a.no_wear:
-        print("[benchmark] wear surrogate and two-pass workflow (default scheme)", flush=True)
-        record["wear"] = run_parallel([dict(kind="wear", scheme="symplectic_euler", repeats=a.repeats)])[0]
-        print(f"[benchmark]   {record['wear']['surrogate_s_per_speed_point'] * 1e3:.3f} ms per speed point; "
-              f"two-pass / forward = {record['wear']['two_pass_over_forward']:.2f}", flush=True)
+        log("[benchmark] wear surrogate and two-pass workflow (default scheme)")
+        record["wear"] = _wear_costs(case, a.case_folder, make_scheme("symplectic_euler"), a.repeats)
+        log(f"[benchmark]   {record['wear']['surrogate_s_per_speed_point'] * 1e3:.3f} ms per speed point; "
+              f"two-pass / forward = {record['wear']['two_pass_over_forward']:.2f}")
         records.write_json(a.out / "benchmark.json", record, prov)
-    print(f"[benchmark] wrote {a.out / 'benchmark.json'}", flush=True)
+    log(f"[benchmark] wrote {a.out / 'benchmark.json'}")
 
 
 if __name__ == "__main__":

@@ -173,5 +173,7 @@ def compare_test_data(a, series, summary_run, sol, figs):
                 speeds_m_s=testdata.SPEED_CENTRES_M_S.tolist())
 
 
+cli = _cli.single_stream(main)  # the command line: one pinned core (whole runs)
+
 if __name__ == "__main__":
-    main()
+    cli()

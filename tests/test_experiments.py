@@ -120,3 +120,25 @@ def test_optimise_gap_quick(tmp_path):
     assert written["validation"]["estimator_seeds"][0] > written["validation_common_tracks"]["estimator_seeds"][-1]
     for name in ("sweep.png", "iterations.png", "estimator_validation.png"):
         assert (tmp_path / name).stat().st_size > 0
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity") or (os.cpu_count() or 1) < 2,
+                    reason="needs a platform that can pin and at least 2 cores")
+def test_single_stream_entry_pins_only_the_command_line():
+    import subprocess
+    import sys
+
+    # the child first takes every core back (the test process itself runs pinned, see conftest.py)
+    code = ("import os; os.sched_setaffinity(0, set(range(os.cpu_count()))); from experiments import _cli; "
+            "n = len(os.sched_getaffinity(0)); "
+            "print(n, _cli.single_stream(lambda argv: len(os.sched_getaffinity(0)))())")
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=root)
+    before_child, after_child = out.stdout.split()
+    assert int(before_child) >= 2 and after_child == "1"  # the entry point pinned its process to one core
+    before = os.sched_getaffinity(0)
+    from experiments import reproduce_paper
+
+    with pytest.raises(SystemExit):
+        reproduce_paper.main(["--help"])  # main() from Python: no pinning
+    assert os.sched_getaffinity(0) == before

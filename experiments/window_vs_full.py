@@ -52,5 +52,7 @@ def main(argv=None):
     return out
 
 
+cli = _cli.single_stream(main)  # the command line: one pinned core (whole runs)
+
 if __name__ == "__main__":
-    main()
+    cli()

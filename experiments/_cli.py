@@ -100,4 +100,3 @@ def single_stream(main):
         return main(argv)
 
     return entry
-

@@ -512,6 +512,8 @@ def load_points(path):
         pts = spec.get("points")
         if not isinstance(pts, dict) or not pts:
             raise ValueError("points: expected a non-empty object {name: {path: factor}}")
+        if "case" in pts:
+            raise ValueError("points: the name 'case' is the case as it is (always assessed first); rename that point")
         for name, pt in pts.items():
             if not isinstance(pt, dict):
                 raise ValueError(f"points[{name!r}]: expected an object {{path: factor}}")

@@ -258,7 +258,8 @@ def test_identify_case_quick(tmp_path):
 
 @pytest.mark.parametrize("spec, message", [({"pts": {}}, "unknown key"), ({"points": {}}, "non-empty"),
                                            ({"points": {"a": {"slippers.stiffness": -1}}}, "expected a factor > 0"),
-                                           ({"points": {"a": {"slippers.stiffness": "2"}}}, "expected a factor > 0")])
+                                           ({"points": {"a": {"slippers.stiffness": "2"}}}, "expected a factor > 0"),
+                                           ({"points": {"case": {"slippers.stiffness": 2}}}, "rename that point")])
 def test_bad_points_files(tmp_path, spec, message):
     f = tmp_path / "p.json"
     f.write_text(json.dumps(spec))

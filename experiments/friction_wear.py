@@ -48,7 +48,7 @@ def _met(key, ours, paper):
 
 
 def main(argv=None):
-    p = _cli.parser(__doc__, "out/friction_wear", quick=False, quiet=False)
+    p = _cli.parser(__doc__, "out/friction_wear", quick=False)
     p.add_argument("--seed", type=int, default=None, help="track seed of the whole runs (default: the case file's)")
     p.add_argument("--quick", action="store_true", help="first 1.2 s only and 4 window tracks: a smoke test")
     p.add_argument("--tracks", type=int, default=64, help="window seeds for the ensemble ratio (default %(default)s)")
@@ -72,7 +72,7 @@ def main(argv=None):
     from jaxsled.friction import PVFriction
 
     wall0 = time.perf_counter()
-    log = lambda msg: print(msg, flush=True)  # noqa: E731
+    log = _cli.log_fn(a)
     seed_label = "of the case file" if a.seed is None else a.seed
     case = jaxsled.load_case(a.case_folder, seed=a.seed)
     surrogate = wear.load_case_surrogate(a.case_folder)
@@ -82,7 +82,7 @@ def main(argv=None):
         samples = (cols["pv_MPa_m_s"], cols["mu"])
     t1 = 1.2 if a.quick else case.t_end_s
     n_tracks = 4 if a.quick else a.tracks
-    res = workflow.run_two_pass(case, surrogate, mu_samples=samples, t1_s=t1, progress=True,
+    res = workflow.run_two_pass(case, surrogate, mu_samples=samples, t1_s=t1, progress=not a.quiet,
                                 log=lambda m: log(f"[friction_wear] {m[11:]}"))
     s1, o1 = analysis.summarise(res.pass1, res.case1)
     s2, o2 = analysis.summarise(res.pass2, res.case2)

@@ -27,7 +27,7 @@ from experiments import _cli
 
 
 def main(argv=None):
-    p = _cli.parser(__doc__, "out/reproduce_paper", quick=False, quiet=False)
+    p = _cli.parser(__doc__, "out/reproduce_paper", quick=False)
     p.add_argument("--seed", type=int, default=None, help="track seed (default: the case file's)")
     p.add_argument("--quick", action="store_true", help="first 1.2 s only: a smoke test in well under a minute")
     p.add_argument("--ensemble", type=int, default=None, metavar="N",
@@ -41,6 +41,7 @@ def main(argv=None):
     a.ensemble = (0 if a.quick else 8) if a.ensemble is None else a.ensemble
     if a.ensemble == 1 or a.ensemble < 0:
         p.error(f"--ensemble {a.ensemble}: expected 0 (none) or at least 2 seeds")
+    log = _cli.log_fn(a)
     series = None
     if a.test_data is not None:
         from jaxsled import testdata
@@ -49,7 +50,7 @@ def main(argv=None):
             series = testdata.load_test_data(a.test_data)
         except ValueError as err:
             p.error(f"--test-data: {err}")
-        print(f"[reproduce_paper] test data: {series}", flush=True)
+        log(f"[reproduce_paper] test data: {series}", flush=True)
     _cli.start()
 
     import numpy as np
@@ -59,15 +60,15 @@ def main(argv=None):
 
     wall0 = time.perf_counter()
     seed_label = "of the case file" if a.seed is None else a.seed
-    print(f"[reproduce_paper] loading the case {a.case!r} (track seed {seed_label})", flush=True)
+    log(f"[reproduce_paper] loading the case {a.case!r} (track seed {seed_label})", flush=True)
     case = jaxsled.load_case(a.case_folder, seed=a.seed)
     t1 = 1.2 if a.quick else case.t_end_s
     scheme = {None: None, "rk4": solve.rk4(), "symplectic_euler": solve.symplectic_euler()}[a.scheme]
-    print(f"[reproduce_paper] integrating 0 -> {t1} s (compiles first)", flush=True)
+    log(f"[reproduce_paper] integrating 0 -> {t1} s (compiles first)", flush=True)
     t_sim = time.perf_counter()
-    sol = jaxsled.simulate(case, 0.0, t1, scheme=scheme, progress=True)
+    sol = jaxsled.simulate(case, 0.0, t1, scheme=scheme, progress=not a.quiet)
     sim_s = time.perf_counter() - t_sim
-    print(f"[reproduce_paper] {int(sol.num_steps)} steps of {sol.scheme} in {sim_s:.1f} s (with compile)", flush=True)
+    log(f"[reproduce_paper] {int(sol.num_steps)} steps of {sol.scheme} in {sim_s:.1f} s (with compile)", flush=True)
     summary, out = analysis.summarise(sol, case)
     summary_run = dict(summary)  # before the job's own keys are added; the ensemble reuses it for this rail
     ts, ys = np.asarray(sol.ts), np.asarray(sol.ys)
@@ -98,7 +99,7 @@ def main(argv=None):
                 runs.append(analysis.summarise(sol_s, c)[0])
                 rms_runs.append(analysis.rms_by_speed(sol_s.ts, sol_s.ys, v_centres, 25.0))
                 del sol_s
-            print(f"[reproduce_paper] ensemble seed {s} ({len(runs)}/{len(seeds)}): RMS a_y at 1700 m/s "
+            log(f"[reproduce_paper] ensemble seed {s} ({len(runs)}/{len(seeds)}): RMS a_y at 1700 m/s "
                   f"{runs[-1]['rms_ay_front_g_at_1700_linear_fit']:.1f} g (fit), max pitch "
                   f"{runs[-1]['max_abs_pitch_deg']:.4f} deg, {time.perf_counter() - t_run:.1f} s", flush=True)
         stats = analysis.ensemble_statistics(runs, (*analysis.PAPER_TARGETS, "contact_sign_ratio_above_mach4"))
@@ -112,7 +113,7 @@ def main(argv=None):
             f"{v:.0f}": (None if math.isnan(r) else float(r)) for v, r in zip(v_centres, q[1])}
         ens_md = ("\n" + analysis.ensemble_markdown(stats, seeds) + "\nDiagnostic: contact sign ratio above Mach 4, median "
                   f"{stats['contact_sign_ratio_above_mach4']['median']:.3g}.\n")
-    print("[reproduce_paper] writing figures", flush=True)
+    log("[reproduce_paper] writing figures", flush=True)
     paper = {k: v[0] for k, v in analysis.PAPER_TARGETS.items()}
     figs = {
         "fig14_inputs.png": plots.fig14(ts, ys, out["normal_front_N"], v_centres, rms_p),

@@ -142,3 +142,17 @@ def test_single_stream_entry_pins_only_the_command_line():
     with pytest.raises(SystemExit):
         reproduce_paper.main(["--help"])  # main() from Python: no pinning
     assert os.sched_getaffinity(0) == before
+
+
+def test_progress_bar_on_stderr_and_quiet_silences_it(tmp_path):
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    cmd = [sys.executable, "-m", "experiments.reproduce_paper", "--quick", "--ensemble", "0"]
+    loud = subprocess.run(cmd + ["--out", str(tmp_path / "a")], capture_output=True, text=True, check=True, cwd=root)
+    assert "100.00%|" in loud.stderr and "[reproduce_paper] integrating" in loud.stdout
+    quiet = subprocess.run(cmd + ["--quiet", "--out", str(tmp_path / "b")], capture_output=True, text=True, check=True,
+                           cwd=root)
+    assert "%|" not in quiet.stderr and "[reproduce_paper] integrating" not in quiet.stdout
+    assert (tmp_path / "b" / "summary.json").is_file()

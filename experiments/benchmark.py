@@ -49,12 +49,18 @@ def _timed(fn):
     return out, time.perf_counter() - t
 
 
-def _median_time(fn, n):
-    """Median wall time [s] of n calls of fn after one untimed (compile) call."""
+def _first_and_median(fn, n):
+    """(result of the first call, its wall time [s] (compile included), the median wall time [s] of n more)."""
     import numpy as np
 
-    fn()
-    return float(np.median([_timed(fn)[1] for _ in range(n)]))
+    out, first = _timed(fn)
+    walls = [_timed(fn)[1] for _ in range(n)]
+    return out, first, float(np.median(walls)), walls
+
+
+def _median_time(fn, n):
+    """Median wall time [s] of n calls of fn after one untimed (compile) call."""
+    return _first_and_median(fn, n)[2]
 
 
 def _wear_costs(case, folder, scheme, repeats):
@@ -85,14 +91,12 @@ def full_run(case, scheme, repeats):
     import numpy as np
 
     import jaxsled
-    from jaxsled import runtime
+    from jaxsled import dynamics, runtime
 
-    sol, first = _timed(lambda: jaxsled.simulate(case, scheme=scheme))  # compile and first run
-    walls = [_timed(lambda: jaxsled.simulate(case, scheme=scheme))[1] for _ in range(repeats)]
-    wall = float(np.median(walls))
+    sol, first, wall, walls = _first_and_median(lambda: jaxsled.simulate(case, scheme=scheme), repeats)
     steps = int(sol.num_steps)
     return dict(compile_s=first - wall, first_call_s=first, wall_s=wall, wall_s_repeats=walls, steps=steps,
-                us_per_step=wall / steps * 1e6, max_velocity_m_s=float(np.max(np.asarray(sol.ys)[:, 1])),
+                us_per_step=wall / steps * 1e6, max_velocity_m_s=float(np.max(np.asarray(sol.ys)[:, dynamics.VX])),
                 runtime=runtime.describe())
 
 
@@ -107,8 +111,7 @@ def windows(case, scheme, batch, repeats=1):
     w = mc.Window()
     tracks = mc.window_tracks(case, w, seeds)
     run = lambda: mc.evaluate(case, None, seeds, w, scheme, tracks).values_g[0]  # noqa: E731
-    rms, first = _timed(run)
-    steady = float(np.median([_timed(run)[1] for _ in range(repeats)]))
+    rms, first, steady, _ = _first_and_median(run, repeats)
     return dict(batch=batch, devices=len(jax.devices()), compile_plus_first_s=first, steady_s=steady,
                 windows_per_s=batch / steady), rms
 
@@ -124,8 +127,7 @@ def grid(case, scheme, designs, tracks, repeats):
     w = mc.Window()
     segs = mc.window_tracks(case, w, seeds)
     run = lambda: mc.evaluate(case, gaps, seeds, w, scheme, segs)  # noqa: E731
-    _, first = _timed(run)
-    steady = float(np.median([_timed(run)[1] for _ in range(repeats)]))
+    _, first, steady, _ = _first_and_median(run, repeats)
     return dict(designs=designs, tracks=tracks, steady_s=steady, windows_per_s=designs * tracks / steady,
                 compile_plus_first_s=first)
 

@@ -86,7 +86,8 @@ def main(argv=None):
         return assess(a, case, targets, evaluation, points)
     result, best_case, start_case = identify.job(
         case, parameters, targets, evaluation, a.budget, checkpoint, validation_tracks=a.validation_tracks,
-        validation_first_seed=a.validation_first_seed, validation_gaps_mm=VALIDATION_GAPS_MM, popsize=a.popsize, sigma0=a.sigma, seed=a.seed, resume=a.resume,
+        validation_first_seed=a.validation_first_seed, validation_gaps_mm=VALIDATION_GAPS_MM, popsize=a.popsize,
+        sigma0=a.sigma, seed=a.seed, resume=a.resume,
         log=_cli.log_fn(a))
     prov = records.provenance(a.case_folder, case.name, seeds=evaluation.seeds, targets_file=a.targets.name,
                               parameters_file=a.parameters.name)

@@ -50,7 +50,7 @@ def main(argv=None):
             series = testdata.load_test_data(a.test_data)
         except ValueError as err:
             p.error(f"--test-data: {err}")
-        log(f"[reproduce_paper] test data: {series}", flush=True)
+        log(f"[reproduce_paper] test data: {series}")
     _cli.start()
 
     import numpy as np
@@ -60,15 +60,15 @@ def main(argv=None):
 
     wall0 = time.perf_counter()
     seed_label = "of the case file" if a.seed is None else a.seed
-    log(f"[reproduce_paper] loading the case {a.case!r} (track seed {seed_label})", flush=True)
+    log(f"[reproduce_paper] loading the case {a.case!r} (track seed {seed_label})")
     case = jaxsled.load_case(a.case_folder, seed=a.seed)
     t1 = 1.2 if a.quick else case.t_end_s
     scheme = {None: None, "rk4": solve.rk4(), "symplectic_euler": solve.symplectic_euler()}[a.scheme]
-    log(f"[reproduce_paper] integrating 0 -> {t1} s (compiles first)", flush=True)
+    log(f"[reproduce_paper] integrating 0 -> {t1} s (compiles first)")
     t_sim = time.perf_counter()
     sol = jaxsled.simulate(case, 0.0, t1, scheme=scheme, progress=not a.quiet)
     sim_s = time.perf_counter() - t_sim
-    log(f"[reproduce_paper] {int(sol.num_steps)} steps of {sol.scheme} in {sim_s:.1f} s (with compile)", flush=True)
+    log(f"[reproduce_paper] {int(sol.num_steps)} steps of {sol.scheme} in {sim_s:.1f} s (with compile)")
     summary, out = analysis.summarise(sol, case)
     summary_run = dict(summary)  # before the job's own keys are added; the ensemble reuses it for this rail
     ts, ys = np.asarray(sol.ts), np.asarray(sol.ys)
@@ -101,7 +101,7 @@ def main(argv=None):
                 del sol_s
             log(f"[reproduce_paper] ensemble seed {s} ({len(runs)}/{len(seeds)}): RMS a_y at 1700 m/s "
                   f"{runs[-1]['rms_ay_front_g_at_1700_linear_fit']:.1f} g (fit), max pitch "
-                  f"{runs[-1]['max_abs_pitch_deg']:.4f} deg, {time.perf_counter() - t_run:.1f} s", flush=True)
+                  f"{runs[-1]['max_abs_pitch_deg']:.4f} deg, {time.perf_counter() - t_run:.1f} s")
         stats = analysis.ensemble_statistics(runs, (*analysis.PAPER_TARGETS, "contact_sign_ratio_above_mach4"))
         summary["ensemble"] = dict(seeds=seeds, **{k: {q: (None if isinstance(x, float) and not math.isfinite(x) else x)
                                                             for q, x in st.items()} for k, st in stats.items()})
@@ -113,7 +113,7 @@ def main(argv=None):
             f"{v:.0f}": (None if math.isnan(r) else float(r)) for v, r in zip(v_centres, q[1])}
         ens_md = ("\n" + analysis.ensemble_markdown(stats, seeds) + "\nDiagnostic: contact sign ratio above Mach 4, median "
                   f"{stats['contact_sign_ratio_above_mach4']['median']:.3g}.\n")
-    log("[reproduce_paper] writing figures", flush=True)
+    log("[reproduce_paper] writing figures")
     paper = {k: v[0] for k, v in analysis.PAPER_TARGETS.items()}
     figs = {
         "fig14_inputs.png": plots.fig14(ts, ys, out["normal_front_N"], v_centres, rms_p),

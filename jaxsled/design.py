@@ -267,7 +267,6 @@ def truncated_gradient(case, space, u, seeds, horizon_s=0.005, window=Window(), 
     return pathwise_gradient(case, space, u, seeds, window, scheme, tracks, horizon_s=horizon_s)
 
 
-
 class AbstractEstimator(eqx.Module):
     """A gradient estimator of the expected window RMS: a small Module holding its settings, called as
     estimator(case, space, u, seeds, window, scheme, tracks, iteration) -> Estimate. `iteration` is the

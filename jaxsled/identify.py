@@ -372,7 +372,7 @@ def search(case, parameters, targets, evaluation, budget, checkpoint, x0=None, s
         t = time.perf_counter()
         opt.reseed_rng(int(seed) * 1_000_003 + gen)  # deterministic by (seed, generation): resumes bit for bit
         us = np.array([opt.ask() for _ in range(opt.population_size)])
-        entries, _ = evaluate_record(case, parameters, us, targets, evaluation, speed_wins, scheme, gen)
+        entries = evaluate_record(case, parameters, us, targets, evaluation, speed_wins, scheme, gen)
         record.extend(entries)
         sols = [(u, e["loss"] if np.isfinite(e["loss"]) else 1e12) for u, e in zip(us, entries)]
         opt.tell(sols)
@@ -390,17 +390,19 @@ def to_values(parameters, us):
     return np.array([[p.to_value(ui) for p, ui in zip(parameters, u)] for u in np.atleast_2d(us)])
 
 
+def _row(s, targets, tracks):
+    """One point's record: {loss, residuals, stats, curves} from its statistics (None if it failed)."""
+    lv, rows = loss(s, targets, tracks)
+    return dict(loss=lv, residuals=rows, stats=None if s is None else {k: list(v) for k, v in s["stats"].items()},
+                curves=None if s is None else s["curves"])
+
+
 def evaluate_record(case, parameters, us, targets, evaluation, speed_wins, scheme, generation):
-    """One batched evaluation of unit points us (P, k): (record entries with statistics and loss, raw output)."""
+    """One batched evaluation of unit points us (P, k): their record entries with statistics and loss."""
     xs = to_values(parameters, us)
     raw = evaluate_points(case, parameters, xs, evaluation, speed_wins, scheme)
-    entries = []
-    for u, x, s in zip(us, xs, statistics(raw, evaluation, speed_wins)):
-        lv, rows = loss(s, targets, evaluation.tracks)
-        entries.append(dict(generation=generation, u=np.asarray(u).tolist(), x=x.tolist(), loss=lv, residuals=rows,
-                            stats=None if s is None else {kk: list(vv) for kk, vv in s["stats"].items()},
-                            curves=None if s is None else s["curves"]))
-    return entries, raw
+    return [dict(generation=generation, u=np.asarray(u).tolist(), x=x.tolist(), **_row(s, targets, evaluation.tracks))
+            for u, x, s in zip(us, xs, statistics(raw, evaluation, speed_wins))]
 
 
 def best_point(record):
@@ -492,13 +494,8 @@ def assess_points(case, parameters, points, targets, evaluation, speed_wins):
     """Statistics, loss and residuals of named parameter points {name: x} (one batched evaluation)."""
     raw = evaluate_points(case, parameters, np.array(list(points.values())).reshape(len(points), len(parameters)),
                           evaluation, speed_wins)
-    out = []
-    for name, s in zip(points, statistics(raw, evaluation, speed_wins)):
-        lv, rows = loss(s, targets, evaluation.tracks)
-        out.append(dict(point=name, loss=lv, residuals=rows,
-                        stats=None if s is None else {k: list(v) for k, v in s["stats"].items()},
-                        curves=None if s is None else s["curves"]))
-    return out
+    return [dict(point=name, **_row(s, targets, evaluation.tracks))
+            for name, s in zip(points, statistics(raw, evaluation, speed_wins))]
 
 
 def load_points(path):

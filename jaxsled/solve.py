@@ -195,12 +195,8 @@ class SaveEnd(eqx.Module):
 
 def progress_meter():
     """diffrax's tqdm bar on stderr (percent of the time span, elapsed, remaining), refreshed every
-    20000 steps (0.1 s of simulated time at the default step; about 5 % of a whole run's wall time,
-    measured); diffrax's text meter where tqdm is not installed."""
-    try:
-        import tqdm  # noqa: F401
-    except ImportError:
-        return diffrax.TextProgressMeter(minimum_increase=0.1)
+    20000 steps (0.1 s of simulated time at the default step; it adds about 8 % to a whole run's
+    wall time: 5.19 s against 4.81 s for dang2022 on one pinned core, measured)."""
     return diffrax.TqdmProgressMeter(refresh_steps=20_000)
 
 

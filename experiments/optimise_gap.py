@@ -15,9 +15,15 @@ sweep's minimum.
    the sweep's, counted in simulated windows.
 
 Writes optimise.json and figures (the sweep with its bands and the optimiser's path; objective and
-design against iteration; the estimator against the finite-difference slopes) to --out.
+design against iteration; the estimator against the finite-difference slopes) to --out; a run
+first removes those of an earlier run. The sweep runs in chunks of --chunk-tracks seeds, each
+stored in --out/chunks as it finishes (jaxsled.store): after Ctrl-C, --resume reuses the stored
+chunks and gives the numbers of an uninterrupted run; without --resume the store is cleared first.
+--cluster local:N evaluates the chunks on a Dask LocalCluster of N processes, --cluster
+tcp://HOST:PORT on a running Dask scheduler's workers (the optional extra: pip install -e ".[cluster]").
 
     python -m experiments.optimise_gap [--out DIR] [--tracks N] [--quick] [--params gap_m [stiffness damping ...]]
+                                       [--chunk-tracks N] [--resume] [--cluster local:N|tcp://HOST:PORT] [--quiet]
 """
 
 from __future__ import annotations
@@ -27,10 +33,11 @@ import time
 from experiments import _cli
 
 PAPER_OPTIMUM_MM = 1.9  # Dang et al. (2022), Fig. 25: the minimum of seven gaps at Mach 5
+OUTPUTS = ("optimise.json", "sweep.png", "iterations.png", "estimator_validation.png")
 
 
 def main(argv=None):
-    p = _cli.parser(__doc__, "out/optimise_gap", quick=False, quiet=False)
+    p = _cli.parser(__doc__, "out/optimise_gap", quick=False, quiet=True)
     p.add_argument("--tracks", type=int, default=64, help="track seeds in the sweep (default %(default)s)")
     p.add_argument("--gaps", type=int, default=9, help="sweep gaps over 1.0-3.0 mm (default %(default)s)")
     p.add_argument("--quick", action="store_true", help="a smoke test under a minute: 5 gaps, 4 tracks, short windows")
@@ -48,8 +55,24 @@ def main(argv=None):
     p.add_argument("--random-search", type=int, default=0, metavar="N",
                    help="also evaluate N uniform random designs on the optimiser's tracks and compare the best "
                         "with the optimiser's result (for several --params)")
+    p.add_argument("--chunk-tracks", type=int, default=16, metavar="N",
+                   help="track seeds per stored chunk of the sweep (default %(default)s)")
+    p.add_argument("--resume", action="store_true",
+                   help="reuse the sweep's chunks stored in --out/chunks by an interrupted run")
+    p.add_argument("--cluster", default=None, metavar="ADDRESS",
+                   help="evaluate the sweep's chunks on Dask: local:N (a LocalCluster of N worker processes) or "
+                        "tcp://HOST:PORT (a running scheduler); default: in this process")
     a = p.parse_args(argv)
     _cli.check(p, a)
+    if a.chunk_tracks < 1:
+        p.error(f"--chunk-tracks {a.chunk_tracks}: expected at least 1 track seed per chunk")
+    from jaxsled import executor
+
+    if a.cluster is not None:
+        try:
+            executor.check_address(a.cluster, "--cluster")
+        except ValueError as err:
+            p.error(str(err))
     if a.tracks < 4 or a.gaps < 3:
         p.error(f"--tracks {a.tracks}, --gaps {a.gaps}: expected at least 4 tracks and 3 gaps")
     if not 1.0 <= a.start_mm <= 3.0:
@@ -60,10 +83,15 @@ def main(argv=None):
     import numpy as np
 
     import jaxsled
-    from jaxsled import design, montecarlo, plots, records, stats
+    from jaxsled import design, montecarlo, plots, records, solve, stats, store
 
-    log = lambda m: print(m, flush=True)  # noqa: E731
+    log = _cli.log_fn(a)
     wall0 = time.perf_counter()
+    for name in OUTPUTS:  # an earlier run's outputs would look current until this run rewrites them
+        (a.out / name).unlink(missing_ok=True)
+    chunk_store = store.ResultStore(a.out / "chunks")
+    if not a.resume:
+        chunk_store.clear()
     case = jaxsled.load_case(a.case_folder)
     worn_at = None
     window = montecarlo.Window(duration_s=0.03, settle_s=0.01) if a.quick else montecarlo.Window()
@@ -81,12 +109,16 @@ def main(argv=None):
     space = design.Space.build(a.params, case=case)
     gaps_mm = np.linspace(1.0, 3.0, n_gaps)
 
-    # 1. sweep: every gap on the same tracks
-    log(f"[optimise_gap] sweep: {n_gaps} gaps x {n_tracks} tracks, window {window.duration_s} s at "
-        f"{window.vx_m_s} m/s")
+    # 1. sweep: every gap on the same tracks, in stored chunks of seeds
     t = time.perf_counter()
-    tracks = montecarlo.window_tracks(case, window, seeds)
-    sweep = montecarlo.evaluate(case, {"gap_m": gaps_mm * 1e-3}, seeds, window, tracks=tracks)
+    with executor.open_executor(a.cluster) as ex:
+        chunks = executor.make_chunks(case, {"gap_m": gaps_mm * 1e-3}, seeds, window, solve.DEFAULT_SCHEME(),
+                                      a.chunk_tracks, ex.layout())
+        log(f"[optimise_gap] sweep: {n_gaps} gaps x {n_tracks} tracks, window {window.duration_s} s at "
+            f"{window.vx_m_s} m/s, {len(chunks)} chunks on {ex!r}"
+            + (f" ({len(chunk_store)} stored chunks in {chunk_store.folder})" if a.resume else ""))
+        values = store.run_chunks(ex, chunk_store, chunks, progress=not a.quiet, label="sweep")
+    sweep = montecarlo.MCResult(values, *stats.mean_and_se(values, axis=1), seeds, np.zeros(seeds.size, dtype=int))
     sweep_wall = time.perf_counter() - t
     for g, m, s in zip(gaps_mm, sweep.mean_g, sweep.se_g):
         log(f"[optimise_gap]   gap {g:.2f} mm: {m:.2f} +- {s:.2f} g")
@@ -108,6 +140,7 @@ def main(argv=None):
         return v
 
     val_seeds = seeds + n_tracks  # independent tracks, then the sweep's own
+    tracks = montecarlo.window_tracks(case, window, seeds)
     validation = validate(val_seeds, montecarlo.window_tracks(case, window, val_seeds), "independent tracks")
     validation_common = validate(seeds, tracks, "the sweep's tracks")
     eg, ese = np.array(validation["estimator_g_per_u"]), np.array(validation["estimator_se"])
@@ -193,6 +226,7 @@ def main(argv=None):
         optimiser_windows=opt_windows, sweep_windows=sweep_windows,
         optimiser_cost_over_sweep=opt_windows / sweep_windows,
         wall_s=None, sweep_wall_s=sweep_wall, optimiser_wall_s=opt_wall,
+        sweep_chunks=dict(chunk_tracks=a.chunk_tracks, chunks=len(chunks), executor=repr(ex), resumed=a.resume),
         sweep=dict(gaps_mm=gaps_mm.tolist(), mean_g=sweep.mean_g.tolist(), se_g=sweep.se_g.tolist(),
                    seeds=seeds.tolist(), values_g=sweep.values_g.tolist()),
         validation=validation, validation_common_tracks=validation_common, history=history,

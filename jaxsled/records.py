@@ -108,16 +108,20 @@ def _git_commit():
     return out.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
 
 
+def package_version():
+    """The installed jaxsled version (None when the package runs uninstalled from a checkout)."""
+    try:
+        return metadata.version("jaxsled")
+    except metadata.PackageNotFoundError:
+        return None
+
+
 def provenance(case_folder=None, case_name=None, scheme=None, seeds=None, **extra):
     """The provenance block of an output file (see the module docstring)."""
     import jax
     import jaxlib
 
-    try:
-        version = metadata.version("jaxsled")
-    except metadata.PackageNotFoundError:
-        version = None
-    out = dict(package="jaxsled", version=version, git_commit=_git_commit(), jax=jax.__version__,
+    out = dict(package="jaxsled", version=package_version(), git_commit=_git_commit(), jax=jax.__version__,
                jaxlib=jaxlib.__version__, devices=[str(d) for d in jax.devices()],
                x64=bool(jax.config.jax_enable_x64),
                date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),

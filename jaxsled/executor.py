@@ -1,0 +1,241 @@
+"""Executors: where the chunks of a Monte-Carlo grid are evaluated (this process, or a Dask cluster).
+
+A `Chunk` is one `montecarlo.evaluate` call: a case, designs, a block of track seeds, a window and
+a scheme, laid out for one device layout ("cpu:2": the platform and number of JAX devices the
+evaluation is split over). `evaluate_chunk` is the task: pure (the same chunk gives the same bits
+wherever and however often it runs), so Dask may rerun the chunk of a lost worker elsewhere. It
+turns on float64 before JAX builds anything, and refuses to run on another layout, since the
+device count moves the last bit (tests/test_montecarlo.py). The chunk carries NumPy copies of the
+case's arrays, so unpickling it on a worker builds no JAX array.
+
+An executor maps chunks to their values, (D, S_chunk) arrays [g], yielded as they finish:
+`InProcess()` evaluates them here one after the other; `DaskExecutor("local:N")` starts a
+LocalCluster of N single-threaded worker processes that run with this process's XLA_FLAGS (so they
+compile the program this process would); `DaskExecutor("tcp://HOST:PORT")` joins a running
+scheduler, whose workers must all have one layout. `jaxsled.store.run_chunks` adds the result
+store and the progress bar. Dask is the optional extra `cluster` (pip install -e ".[cluster]").
+"""
+
+from __future__ import annotations
+
+import abc
+import hashlib
+import importlib.util
+import os
+
+import equinox as eqx
+import jax
+import numpy as np
+
+from . import montecarlo, records, runtime, solve, track
+
+
+class Chunk(eqx.Module):
+    """One evaluation: designs {field: (D,) or (D, n_slippers)} x seeds (S,) on the same tracks,
+    for `window` with `scheme`, on the device layout `layout` (e.g. "cpu:2")."""
+
+    case: object
+    designs: dict
+    seeds: np.ndarray
+    window: montecarlo.Window
+    scheme: solve.Scheme
+    layout: str = eqx.field(static=True)
+
+
+def host_copy(tree):
+    """The tree with every JAX array replaced by a NumPy copy (Python scalars, static fields kept)."""
+    return jax.tree.map(lambda x: np.asarray(x) if isinstance(x, jax.Array) else x, tree)
+
+
+def make_chunks(case, designs, seeds, window, scheme, chunk_tracks, layout):
+    """The grid designs x seeds cut into chunks of at most chunk_tracks consecutive seeds, in seed order."""
+    if not (isinstance(chunk_tracks, (int, np.integer)) and chunk_tracks >= 1):
+        raise ValueError(f"make_chunks: chunk_tracks = {chunk_tracks!r}; expected an integer >= 1")
+    if scheme is None:
+        raise ValueError("make_chunks: scheme is None; expected a solve.Scheme (it is part of each chunk's key)")
+    designs, _ = montecarlo.check_designs(case, designs)
+    seeds = track.check_seeds(seeds)
+    case = host_copy(case)
+    return [Chunk(case, designs, seeds[i:i + chunk_tracks], window, scheme, layout)
+            for i in range(0, seeds.size, chunk_tracks)]
+
+
+def local_layout():
+    """The layout of this process's JAX devices: "<platform>:<count>", e.g. "cpu:2"."""
+    runtime.enable_float64()
+    devices = jax.devices()
+    return f"{devices[0].platform}:{len(devices)}"
+
+
+def evaluate_chunk(chunk):
+    """The task: RMS front a_y [g] of the chunk, shape (D, S_chunk); float64 on, on the chunk's layout."""
+    layout = local_layout()
+    if layout != chunk.layout:
+        raise RuntimeError(f"evaluate_chunk: this process has the device layout {layout}; the chunk was made for "
+                           f"{chunk.layout} (the device count moves the last bit); start the workers with the "
+                           "client's XLA_FLAGS")
+    return montecarlo.evaluate(chunk.case, chunk.designs or None, chunk.seeds, chunk.window, chunk.scheme).values_g
+
+
+def digest(tree):
+    """SHA-256 (hex) of a pytree's structure (with its static fields) and its leaves' dtypes, shapes and bytes."""
+    leaves, treedef = jax.tree_util.tree_flatten(tree)
+    h = hashlib.sha256(str(treedef).encode())
+    for leaf in leaves:
+        a = np.asarray(leaf)
+        if a.dtype == object:
+            raise TypeError(f"digest: a leaf of type {type(leaf).__name__}; expected arrays or numbers")
+        h.update(f"{a.dtype.str}{a.shape}".encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
+
+
+def chunk_key(chunk):
+    """The chunk's key (32 hex digits): a hash of the case's content, designs, seeds, window, scheme
+    (its name, step and solver), device layout and the package version."""
+    parts = [digest(x) for x in (chunk.case, chunk.designs, chunk.seeds, chunk.window, chunk.scheme)]
+    parts += [chunk.layout, str(records.package_version())]
+    return hashlib.sha256("|".join(parts).encode()).hexdigest()[:32]
+
+
+class AbstractExecutor(abc.ABC):
+    """Maps chunks to their values; a context manager that releases what it started."""
+
+    @abc.abstractmethod
+    def layout(self):
+        """The device layout the chunks are evaluated on ("cpu:2")."""
+
+    @abc.abstractmethod
+    def map_unordered(self, chunks):
+        """Yield (index into chunks, values (D, S_chunk) [g]) as each chunk finishes."""
+
+    def close(self):
+        """Release workers and connections (nothing for the in-process executor)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+
+class InProcess(AbstractExecutor):
+    """Evaluate the chunks in this process, one after the other, on all its JAX devices."""
+
+    def layout(self):
+        return local_layout()
+
+    def map_unordered(self, chunks):
+        for i, chunk in enumerate(chunks):
+            yield i, evaluate_chunk(chunk)
+
+    def __repr__(self):
+        return "InProcess()"
+
+
+def check_address(address, name="cluster address"):
+    """Validate a cluster address before any compile: "local:N" (N >= 1) or "tcp://HOST:PORT"; needs Dask.
+
+    Returns ("local", N) or ("tcp", address); ValueError naming `name`, the value and the expectation."""
+    if address.startswith("local:"):
+        n = address[len("local:"):]
+        if not (n.isdigit() and int(n) >= 1):
+            raise ValueError(f"{name} {address}: expected local:N with N an integer >= 1 worker processes")
+        kind = ("local", int(n))
+    elif address.startswith("tcp://"):
+        host, _, port = address[len("tcp://"):].rpartition(":")
+        if not (host and port.isdigit()):
+            raise ValueError(f"{name} {address}: expected tcp://HOST:PORT of a Dask scheduler")
+        kind = ("tcp", address)
+    else:
+        raise ValueError(f"{name} {address}: expected local:N (a local cluster of N worker processes) "
+                         "or tcp://HOST:PORT (a running Dask scheduler)")
+    if importlib.util.find_spec("distributed") is None:
+        raise ValueError(f"{name} {address}: Dask distributed is not installed; "
+                         "install the cluster extra: pip install -e \".[cluster]\"")
+    return kind
+
+
+class DaskExecutor(AbstractExecutor):
+    """Evaluate the chunks as Dask tasks: on a LocalCluster of N processes ("local:N") or the workers
+    of a running scheduler ("tcp://HOST:PORT"). Each task is keyed by its chunk's key, so a chunk
+    whose worker dies is rerun elsewhere under the same key, with the same result."""
+
+    def __init__(self, address, connect_timeout_s=60.0):
+        from dask.distributed import Client, LocalCluster
+
+        kind, arg = check_address(address)
+        self.address = address
+        self.cluster = None
+        if kind == "local":
+            # the workers compile the program this process would: its XLA_FLAGS (host devices, threads)
+            self.cluster = LocalCluster(n_workers=arg, threads_per_worker=1, processes=True, dashboard_address=None,
+                                        env={"XLA_FLAGS": os.environ.get("XLA_FLAGS", "")})
+            self.client = Client(self.cluster)
+            self.client.wait_for_workers(arg, timeout=connect_timeout_s)
+        else:
+            self.client = Client(arg, timeout=connect_timeout_s)
+            self.client.wait_for_workers(1, timeout=connect_timeout_s)
+
+    def layout(self):
+        layouts = self.client.run(local_layout)
+        found = set(layouts.values())
+        if len(found) != 1:
+            raise RuntimeError(f"DaskExecutor({self.address!r}): the workers have different device layouts {layouts}; "
+                               "expected one (the device count moves the last bit)")
+        return found.pop()
+
+    def worker_pids(self):
+        """{worker address: process id} of the workers."""
+        return self.client.run(os.getpid)
+
+    def map_unordered(self, chunks):
+        import dask
+        from dask.distributed import as_completed
+
+        # the case (about 11 MB for dang2022: its whole-run rail and tables) goes once per map: no warning
+        with dask.config.set({"distributed.admin.large-graph-warning-threshold": "64MiB"}):
+            cases, futures = self._submit(chunks)
+        try:
+            for fut in as_completed(futures):
+                yield futures[fut], np.asarray(fut.result())
+        finally:
+            self.client.cancel(list(futures) + list(cases.values()))
+
+    def _submit(self, chunks):
+        """({case digest: future of the case}, {future of a chunk's values: its index})."""
+        cases, futures = {}, {}
+        for i, c in enumerate(chunks):
+            # the case travels once, as a task of its own (not scattered data): if the worker holding it
+            # dies, Dask recomputes it from the graph
+            d = digest(c.case)
+            if d not in cases:
+                cases[d] = self.client.submit(_same, c.case, key=f"jaxsled-case-{d[:32]}", pure=True)
+            bare = Chunk(None, c.designs, c.seeds, c.window, c.scheme, c.layout)
+            fut = self.client.submit(_evaluate_on, cases[d], bare, key=f"jaxsled-chunk-{chunk_key(c)}", pure=True)
+            futures[fut] = i
+        return cases, futures
+
+    def close(self):
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+    def __repr__(self):
+        return f"DaskExecutor({self.address!r})"
+
+
+def _same(x):
+    return x
+
+
+def _evaluate_on(case, bare_chunk):
+    """The Dask task: evaluate_chunk of the chunk with its case (sent once, as the result of another task)."""
+    c = bare_chunk
+    return evaluate_chunk(Chunk(case, c.designs, c.seeds, c.window, c.scheme, c.layout))
+
+
+def open_executor(cluster):
+    """InProcess() for cluster None, else DaskExecutor(cluster)."""
+    return InProcess() if cluster is None else DaskExecutor(cluster)

@@ -1,0 +1,186 @@
+"""Executors and the result store: Dask against in-process bit for bit, a killed worker, an
+interrupted sweep resumed, the store's keys, the sweep's new flags and its progress bar."""
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import jaxsled
+from jaxsled import executor, montecarlo, solve, store
+
+W = montecarlo.Window(duration_s=0.005, settle_s=0.002)  # a few ms: cheap, and every chunk the same shape
+GAPS = {"gap_m": np.array([1.5e-3, 2.5e-3])}
+SEEDS = np.arange(1000, 1004)
+
+
+@pytest.fixture(scope="module")
+def case():
+    return jaxsled.load_case("dang2022")  # the gap sweep's case
+
+
+def chunks_of(case, size=2, seeds=SEEDS, window=W, scheme=None, layout=None):
+    return executor.make_chunks(case, GAPS, seeds, window, solve.DEFAULT_SCHEME() if scheme is None else scheme,
+                                size, executor.local_layout() if layout is None else layout)
+
+
+@pytest.fixture(scope="module")
+def in_process(case, tmp_path_factory):
+    """The sweep in chunks of 2 seeds, evaluated here."""
+    st = store.ResultStore(tmp_path_factory.mktemp("in_process"))
+    return store.run_chunks(executor.InProcess(), st, chunks_of(case), progress=False, label="sweep")
+
+
+def test_chunked_sweep_matches_one_evaluation(case, in_process):
+    """On one device, chunks of seeds give the bits of one evaluation of the whole grid (the gap
+    sweep before chunking); on two host devices the sharded program moves the last bits with the
+    per-device batch (measured on dang2022: up to 11 ulp over a 10 ms window, 46 over 30 ms)."""
+    whole = montecarlo.evaluate(case, GAPS, SEEDS, W, tracks=montecarlo.window_tracks(case, W, SEEDS)).values_g
+    assert in_process.shape == (2, 4) and np.array_equal(in_process, whole)
+
+
+def test_interrupted_run_resumed_matches_uninterrupted(case, in_process, tmp_path):
+    chunks = chunks_of(case, size=1)
+    st = store.ResultStore(tmp_path)
+    store.run_chunks(executor.InProcess(), st, chunks[:2], progress=False, label="sweep")  # stopped after 2 of 4
+    first = st.path(executor.chunk_key(chunks[0]))
+    mtime_ns = first.stat().st_mtime_ns
+    resumed = store.run_chunks(executor.InProcess(), store.ResultStore(tmp_path), chunks, progress=False, label="sweep")
+    assert np.array_equal(resumed, in_process)
+    assert first.stat().st_mtime_ns == mtime_ns  # reused, not recomputed
+    index = json.loads((tmp_path / "index.json").read_text())["chunks"]
+    assert len(index) == len(st) == 4 and not list(tmp_path.glob(".*.tmp"))
+    st.clear()
+    assert len(st) == 0 and not (tmp_path / "index.json").exists()
+
+
+def test_store_key_follows_case_seeds_window_scheme(case):
+    base = executor.chunk_key(chunks_of(case)[0])
+    assert executor.chunk_key(chunks_of(jaxsled.load_case("dang2022"))[0]) == base  # content, not identity
+    stiffer = montecarlo.apply_design(case, {"stiffness": 2 * case.slippers.stiffness})
+    changed = [chunks_of(stiffer)[0], chunks_of(case, seeds=SEEDS + 1)[0],
+               chunks_of(case, window=montecarlo.Window(duration_s=0.006, settle_s=0.002))[0],
+               chunks_of(case, scheme=solve.symplectic_euler(4e-6))[0], chunks_of(case, scheme=solve.rk4(5e-6))[0],
+               chunks_of(case, layout="cpu:2")[0]]
+    keys = [executor.chunk_key(c) for c in changed]
+    assert base not in keys and len(set(keys)) == len(keys)
+
+
+def test_stored_chunk_of_another_shape_is_an_error(case, tmp_path):
+    st = store.ResultStore(tmp_path)
+    key = executor.chunk_key(chunks_of(case)[0])
+    st.put(key, np.zeros((2, 3)), store.chunk_meta(chunks_of(case)[0], "sweep"))
+    with pytest.raises(ValueError, match=r"shape \(2, 3\); expected chunk .* of shape \(2, 2\)"):
+        st.get(key, (2, 2))
+
+
+def test_progress_bar_on_stderr_and_silenced(case, tmp_path, capfd):
+    chunks = chunks_of(case)
+    store.run_chunks(executor.InProcess(), store.ResultStore(tmp_path / "a"), chunks, progress=True, label="sweep")
+    err = capfd.readouterr().err
+    assert re.search(r"sweep: 100%.*\| 8/8 \[.*windows/s\]", err), err
+    store.run_chunks(executor.InProcess(), store.ResultStore(tmp_path / "b"), chunks, progress=False, label="sweep")
+    assert capfd.readouterr().err == ""
+
+
+def _cli(*args, timeout_s=120):
+    return subprocess.run([sys.executable, "-m", "experiments.optimise_gap", *args], capture_output=True, text=True,
+                          timeout=timeout_s)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--cluster", "bogus"], "--cluster bogus: expected local:N"),
+    (["--cluster", "local:0"], "--cluster local:0: expected local:N with N an integer >= 1"),
+    (["--cluster", "tcp://nohost"], "--cluster tcp://nohost: expected tcp://HOST:PORT"),
+    (["--chunk-tracks", "0"], "--chunk-tracks 0: expected at least 1"),
+])
+def test_bad_flags_are_errors_before_any_compile(tmp_path, args, message):
+    t = time.perf_counter()
+    out = _cli("--quick", "--out", str(tmp_path), *args)
+    assert out.returncode == 2 and message in out.stderr, out.stderr[-2000:]
+    assert time.perf_counter() - t < 60 and not list(tmp_path.iterdir())  # nothing computed, nothing written
+
+
+def test_sweep_resumes_and_quiet_silences_the_bar(tmp_path, capfd):
+    from experiments import optimise_gap
+
+    first = optimise_gap.main(["--quick", "--chunk-tracks", "2", "--out", str(tmp_path)])
+    out = capfd.readouterr()
+    assert re.search(r"sweep: 100%.*\| 20/20 .*windows/s", out.err) and "[optimise_gap] sweep" in out.out
+    assert len(store.ResultStore(tmp_path / "chunks")) == 2
+    again = optimise_gap.main(["--quick", "--chunk-tracks", "2", "--out", str(tmp_path), "--resume", "--quiet"])
+    out = capfd.readouterr()
+    assert out.err == "" and out.out == ""
+    assert again["sweep"]["values_g"] == first["sweep"]["values_g"] and again["sweep_chunks"]["resumed"]
+
+
+def test_sweep_interrupted_by_sigint_then_resumed(tmp_path):
+    """A real Ctrl-C mid-sweep (SIGINT after the first of 4 chunks): only complete chunks remain,
+    and --resume gives the sweep of an uninterrupted run, bit for bit."""
+    args = ["--quick", "--chunk-tracks", "1"]
+    whole = _cli(*args, "--out", str(tmp_path / "whole"), timeout_s=600)
+    assert whole.returncode == 0, whole.stderr[-2000:]
+    out = tmp_path / "cut"
+    proc = subprocess.Popen([sys.executable, "-m", "experiments.optimise_gap", *args, "--out", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    err = b""
+    while not re.search(rb"sweep: +\d+%.*\| [1-9]\d*/20", err):
+        byte = proc.stderr.read(1)
+        assert byte, err.decode()[-2000:]
+        err += byte
+    proc.send_signal(signal.SIGINT)
+    err += proc.stderr.read()
+    assert proc.wait(timeout=120) != 0 and b"interrupted" in err, err.decode()[-2000:]
+    assert 1 <= len(store.ResultStore(out / "chunks")) < 4 and not (out / "optimise.json").exists()
+    resumed = _cli(*args, "--out", str(out), "--resume", timeout_s=600)
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    read = lambda p: json.loads((p / "optimise.json").read_text())["sweep"]  # noqa: E731
+    assert read(out)["values_g"] == read(tmp_path / "whole")["values_g"]
+
+
+@pytest.fixture(scope="module")
+def dask_local():
+    pytest.importorskip("distributed", reason="the cluster extra: pip install -e '.[dev,cluster]'")
+    with executor.DaskExecutor("local:2") as ex:
+        yield ex
+
+
+def test_dask_local_cluster_matches_in_process(case, in_process, dask_local, tmp_path):
+    assert dask_local.layout() == executor.local_layout() and len(dask_local.worker_pids()) == 2
+    values = store.run_chunks(dask_local, store.ResultStore(tmp_path), chunks_of(case), progress=False, label="sweep")
+    assert np.array_equal(values, in_process)
+
+
+def test_dask_worker_killed_mid_sweep_gives_the_same_result(case, dask_local, tmp_path):
+    """SIGKILL to a worker process while it evaluates a chunk: Dask reruns the chunk, the result is identical."""
+    client, killed = dask_local.client, []
+    pids = dask_local.worker_pids()
+
+    def kill_a_busy_worker():
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            busy = [w for w, tasks in client.processing().items() if tasks]
+            if busy:
+                time.sleep(0.2)  # inside the task
+                os.kill(pids[busy[0]], signal.SIGKILL)
+                killed.append(pids[busy[0]])
+                return
+            time.sleep(0.05)
+
+    window = montecarlo.Window(duration_s=0.006, settle_s=0.002)  # a program the workers compile: seconds per task
+    chunks = chunks_of(case, window=window)
+    here = store.run_chunks(executor.InProcess(), store.ResultStore(tmp_path / "here"), chunks, progress=False,
+                            label="sweep")
+    killer = threading.Thread(target=kill_a_busy_worker)
+    killer.start()
+    values = store.run_chunks(dask_local, store.ResultStore(tmp_path / "dask"), chunks, progress=False, label="sweep")
+    killer.join()
+    assert killed and killed[0] not in dask_local.worker_pids().values()
+    assert np.array_equal(values, here)

@@ -7,8 +7,9 @@ bounds, compliant slippers included; dang2022_parameters.json holds the rigid se
 factors on its starting case). The best point is then
 re-evaluated on track seeds the search did not use (--validation-tracks, 7 gaps), beside the
 starting case. Writes identify.json (every point with its statistics and loss, the best point, each
-target's residual on the search and the validation seeds), figures (loss by generation, targets
-against their values, the gap curve of the best point against the start), and the identified case
+target's residual on the search and the validation seeds, the trade-off between target groups),
+figures (loss by generation, targets against their values, the gap curve of the best point against
+the start, the gap-shape against the level losses), and the identified case
 as a folder that load_case reads (case/).
 
     python -m experiments.identify_case [--targets FILE] [--parameters FILE] [--case DIR] [--budget N]

@@ -58,6 +58,13 @@ STATISTICS = {
                          "(a window proxy of the whole run's max)",
     "max_pitch_deg": "median over the diagnostic windows of the max |pitch| [deg] (a window proxy)",
 }
+# target groups of the search record's trade-off: the gap response's shape, its level, the contact readings
+GROUPS = {
+    "gap shape": ("gap_min_mm", "gap_rise_small_g", "gap_rise_large_g"),
+    "level": ("rms_ay_g", "rms_speed_r2"),
+    "contact": ("contact_sign_ratio_mach5", "pressure_rms_mach5_MPa", "max_front_force_N", "max_pitch_deg"),
+}
+assert sorted(sum(GROUPS.values(), ())) == sorted(STATISTICS)
 
 
 DATA_DIR = Path(__file__).parent / "data" / "targets"
@@ -410,6 +417,39 @@ def best_point(record):
     return min(record, key=lambda r: r["loss"])
 
 
+def group_losses(row, targets):
+    """{group: its share of a record entry's loss} over the groups the targets use (inf for a failed point)."""
+    groups = {g: 0.0 for g, names in GROUPS.items() if any(t.statistic in names for t in targets)}
+    if not np.isfinite(row["loss"]):
+        return {g: float("inf") for g in groups}
+    for t, r in zip(targets, row["residuals"]):
+        groups[next(g for g, names in GROUPS.items() if t.statistic in names)] += t.weight * r["residual"] ** 2
+    return groups
+
+
+def pareto_front(costs):
+    """Indices of the non-dominated rows of costs (N, k), lowest first in the first column."""
+    costs = np.asarray(costs, dtype=float)
+    keep = [i for i, c in enumerate(costs) if np.all(np.isfinite(c))
+            and not np.any(np.all(costs <= c, axis=1) & np.any(costs < c, axis=1))]
+    return sorted(keep, key=lambda i: tuple(costs[i]))
+
+
+def tradeoff(record, targets, pair=("gap shape", "level")):
+    """The search record's trade-off between target groups: each group's best loss (with the point's index
+    in the record and its total loss), and the Pareto front of a pair of groups over every point evaluated."""
+    per = [group_losses(r, targets) for r in record]
+    best = {}
+    for g in per[0]:
+        i = int(np.argmin([p[g] for p in per]))
+        best[g] = dict(loss=per[i][g], index=i, total_loss=record[i]["loss"])
+    pair = [g for g in pair if g in per[0]]
+    front = pareto_front([[p[g] for g in pair] for p in per]) if len(pair) == 2 else []
+    return dict(pair=pair, best_by_group=best, pair_losses=[[p[g] for g in pair] for p in per],
+                front=[dict(index=i, x=record[i]["x"], total_loss=record[i]["loss"], **{g: per[i][g] for g in pair})
+                       for i in front])
+
+
 # --------------------------------------------------------------------------- jobs
 
 
@@ -568,7 +608,8 @@ def job(case, parameters, targets, evaluation, budget, checkpoint, validation_tr
                         diagnostic_tracks=evaluation.diagnostic_tracks),
         validation_evaluation=dict(tracks=val.tracks, first_seed=val.first_seed, gaps_mm=list(validation_gaps_mm),
                                    diagnostic_tracks=val.diagnostic_tracks),
-        start=dict(x=x0), best=best, validation=validation, generations=by_gen, points=record,
+        start=dict(x=x0), best=best, validation=validation, generations=by_gen, tradeoff=tradeoff(record, targets),
+        points=record,
         evaluations=len(record), search_wall_s=search_s, wall_s=time.perf_counter() - t0,
         s_per_generation=search_s / max(len(generations), 1))
     return result, identified_case(start_case, parameters, best["x"]), start_case

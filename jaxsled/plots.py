@@ -283,3 +283,18 @@ def identify_figures(result, out):
     fig.tight_layout()
     fig.savefig(out / "gap_curve.png", dpi=120)
     plt.close(fig)
+
+    trade = result["tradeoff"]
+    if len(trade["pair"]) == 2:
+        gx, gy = trade["pair"]
+        fig, ax = plt.subplots(figsize=(5, 4))
+        pts = np.maximum(np.array([p for p in trade["pair_losses"] if np.all(np.isfinite(p))]).reshape(-1, 2), 1e-6)
+        front = np.maximum([[f[gx], f[gy]] for f in trade["front"]], 1e-6).reshape(-1, 2)
+        ax.loglog(pts[:, 0], pts[:, 1], ".", color="0.6", label="points")
+        ax.loglog(front[:, 0], front[:, 1], "o-", color="C3", label="non-dominated points")
+        ax.set(xlabel=f"loss of the {gx} targets", ylabel=f"loss of the {gy} targets",
+               title="trade-off over every point evaluated")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / "tradeoff.png", dpi=120)
+        plt.close(fig)

@@ -176,6 +176,25 @@ def test_residual_forms():
     assert z.residual(3.5, 2.0, 32) == 0.0
 
 
+def test_tradeoff_groups_and_front():
+    targets = [identify.Target("gap_min_mm", value=1.9, tolerance=0.1), identify.Target("rms_ay_g", value=65.0,
+                                                                                      tolerance=10.0, weight=2.0)]
+
+    def row(gap_res, level_res):
+        return dict(loss=gap_res**2 + 2 * level_res**2, x=[gap_res, level_res],
+                    residuals=[dict(statistic="gap_min_mm", residual=gap_res), dict(statistic="rms_ay_g",
+                                                                                 residual=level_res)])
+
+    # (3, 0) and (0, 2) are each best in one group; (1, 1) is on the front between them; (2, 2) is dominated
+    record = [row(3.0, 0.0), row(2.0, 2.0), row(1.0, 1.0), row(0.0, 2.0), dict(loss=float("inf"), residuals=[])]
+    assert identify.group_losses(record[1], targets) == {"gap shape": 4.0, "level": 8.0}
+    t = identify.tradeoff(record, targets)
+    assert t["best_by_group"]["gap shape"] == dict(loss=0.0, index=3, total_loss=8.0)
+    assert t["best_by_group"]["level"] == dict(loss=0.0, index=0, total_loss=9.0)
+    assert [f["index"] for f in t["front"]] == [3, 2, 0]
+    assert t["pair_losses"][4] == [float("inf"), float("inf")]
+
+
 # --------------------------------------------------------------------------- the search
 
 TWIN_WINDOW = montecarlo.Window(duration_s=0.03, settle_s=0.005)
@@ -234,7 +253,8 @@ def test_identify_case_quick(tmp_path):
     assert out["best"]["loss"] == min(p["loss"] for p in out["points"])
     assert {v["point"] for v in out["validation"]} == {"best", "start"}
     assert out["provenance"]["case"]["name"] == "dang2022" and out["provenance"]["jax"]
-    for name in ("loss_by_generation.png", "targets.png", "gap_curve.png"):
+    assert set(out["tradeoff"]["best_by_group"]) == {"gap shape", "level", "contact"}
+    for name in ("loss_by_generation.png", "targets.png", "gap_curve.png", "tradeoff.png"):
         assert (tmp_path / name).stat().st_size > 0
     case = jaxsled.load_case(tmp_path / "case")
     assert isinstance(case.spectrum, BandSpectrum) and case.aero_fluctuation is not None

@@ -297,13 +297,17 @@ def load_case(name_or_folder="dang2022", seed=None, track=None):
 
 
 def save_case(case, folder, template=None, description=None, provenance=None):
-    """Write `case` as a case folder that `load_case` reads: case.json, thrust.csv, mass.csv, aero.csv.
+    """Write `case` as a case folder that `load_case` reads: case.json, thrust.csv, mass.csv, aero.csv,
+    and the template's wear.json (the wear surrogate of its slipper, which the Case does not hold).
 
     template: a case folder whose case.json supplies the track grid (length, spacing, seed, x0) and
     keys this function does not derive (default: the built-in dang2022). Returns the folder."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    spec = read_spec(case_folder("dang2022" if template is None else template))
+    template = case_folder("dang2022" if template is None else template)
+    spec = read_spec(template)
+    if (template / "wear.json").is_file():
+        records.atomic_write_text(folder / "wear.json", (template / "wear.json").read_text())
     sl = case.slippers
     spec["name"] = case.name
     if description is not None:

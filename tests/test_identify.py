@@ -11,6 +11,7 @@ import jaxsled
 from jaxsled import identify, montecarlo, params
 from jaxsled.loads import AeroFluctuation
 from jaxsled.track import BandSpectrum, TrackSpectrum, band_equivalent, synthesize
+from jaxsled.wear import load_case_surrogate
 
 
 # --------------------------------------------------------------------------- parameter paths
@@ -117,6 +118,16 @@ def test_case_roundtrip_with_bands_and_fluctuation(paper_case, tmp_path):
     assert back.track.aero_n is not None
     assert np.allclose(np.asarray(back.loads.aero_table.ys), np.asarray(c.loads.aero_table.ys))
     assert back.name == c.name
+    # the template's wear surrogate travels with the case (friction_wear needs it)
+    assert load_case_surrogate(tmp_path / "mine") == load_case_surrogate(jaxsled.case.case_folder("dang2022"))
+
+
+@pytest.mark.parametrize("name", jaxsled.case.builtin_cases())
+def test_builtin_cases_are_complete(name):
+    folder = jaxsled.case.case_folder(name)
+    case = jaxsled.load_case(name)
+    assert case.name == name and load_case_surrogate(folder).spacing_m > 0
+    assert (folder / "provenance.md").read_text().startswith("# Provenance of the")
 
 
 # --------------------------------------------------------------------------- targets files

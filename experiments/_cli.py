@@ -100,3 +100,37 @@ def single_stream(main):
         return main(argv)
 
     return entry
+
+
+# the one console command: `jaxsled <command> [flags]` runs experiments.<job> as `python -m` does
+COMMANDS = {
+    "optimise": "optimise_gap", "reproduce": "reproduce_paper", "wear": "friction_wear",
+    "identify": "identify_case", "benchmark": "benchmark", "benchmark-devices": "benchmark_devices",
+    "calibrate": "calibrate_paper_case", "calibrate-wear": "calibrate_wear", "window-vs-full": "window_vs_full",
+    "estimators": "compare_estimators",
+}
+
+
+def command(argv=None):
+    """`jaxsled <command> [flags]`: the job's command-line entry point (its `cli`, pinned where it runs whole
+    runs, else its `main`) with the remaining flags; `jaxsled --help` lists the commands."""
+    import difflib
+    import importlib
+    import sys
+
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        lines = [f"  {name:<18} python -m experiments.{job}" for name, job in COMMANDS.items()]
+        print("usage: jaxsled <command> [flags]   (jaxsled <command> --help for its flags)\n\ncommands:\n"
+              + "\n".join(lines))
+        return 0 if argv else 2
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        near = difflib.get_close_matches(name, COMMANDS, n=1)
+        hint = f" (did you mean {near[0]!r}?)" if near else ""
+        print(f"jaxsled: unknown command {name!r}{hint}; expected one of {', '.join(COMMANDS)}", file=sys.stderr)
+        return 2
+    sys.argv[0] = f"jaxsled {name}"  # the job's usage and errors name the command
+    module = importlib.import_module(f"experiments.{COMMANDS[name]}")
+    getattr(module, "cli", module.main)(rest)
+    return 0

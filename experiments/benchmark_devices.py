@@ -1,12 +1,18 @@
-"""Mach-5 windows per second of `montecarlo.evaluate` on 1..N XLA devices; writes benchmark_devices.json.
+"""Mach-5 windows per second of `montecarlo.evaluate` on 1..N XLA devices and on Dask workers;
+writes benchmark_devices.json.
 
 For each device count (--devices, default 1 and the allowed cores) a fresh process is started with
 that many XLA host devices (single-threaded XLA operations on each), and the evaluator runs the
 built-in case's Mach-5 window on batches of --batches track seeds: one call to compile, then the
-median of --repeats timed calls. Also records the largest difference between device counts of the
-per-window values, in ulp, and the mean and SE of the largest batch on each.
+median of --repeats timed calls. With --dask-workers N (default: the allowed cores; 0: none, and
+none without the cluster extra) a fresh process with one device starts a Dask LocalCluster of N
+single-device worker processes and evaluates each batch as N chunks through `jaxsled.executor`
+(timed the same way; the first map compiles on every worker). Also records the largest difference
+of the per-window values against the first device count, in ulp, and the mean and SE of the
+largest batch on each.
 
-    python -m experiments.benchmark_devices [--devices 1 2] [--batches 32 128] [--repeats 3] [--out DIR]
+    python -m experiments.benchmark_devices [--devices 1 2] [--dask-workers 2] [--batches 32 128] [--repeats 3]
+                                            [--out DIR]
 """
 
 from __future__ import annotations
@@ -54,51 +60,109 @@ def child(n_devices, batches, repeats, case_name):
     return dict(devices=len(jax.devices()), timings=out, values_g=values)
 
 
+def dask_child(n_workers, batches, repeats, case_name):
+    """Runs in a fresh one-device process: the batches as n_workers chunks on a LocalCluster of n_workers."""
+    import os
+
+    os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=1 --xla_cpu_multi_thread_eigen=false"
+    import time
+
+    import numpy as np
+
+    import jaxsled
+    from jaxsled import executor, montecarlo, solve
+
+    jaxsled.enable_float64()
+    case = jaxsled.load_case(case_name)
+    w = montecarlo.Window()
+    out, values = {}, None
+    with executor.DaskExecutor(f"local:{n_workers}") as ex:
+        layout = ex.layout()
+        for b in batches:
+            chunks = executor.make_chunks(case, None, np.arange(1000, 1000 + b), w, solve.DEFAULT_SCHEME(),
+                                          -(-b // n_workers), layout)
+
+            def run():
+                got = dict(ex.map_unordered(chunks))
+                return np.concatenate([got[i] for i in range(len(chunks))], axis=1)
+
+            t = time.perf_counter()
+            vals = run()
+            first = time.perf_counter() - t
+            times = []
+            for _ in range(repeats):
+                t = time.perf_counter()
+                run()
+                times.append(time.perf_counter() - t)
+            steady = float(np.median(times))
+            out[str(b)] = dict(batch=b, first_call_s=first, steady_s=steady, windows_per_s=b / steady,
+                               chunks=len(chunks))
+            values = vals[0].tolist()
+    return dict(devices=f"dask local:{n_workers}", timings=out, values_g=values)
+
+
 def main(argv=None):
     p = _cli.parser(__doc__, "out/benchmark_devices", quick=False)
     p.add_argument("--devices", type=int, nargs="+", default=None, help="device counts (default: 1 and the cores)")
     p.add_argument("--batches", type=int, nargs="+", default=[32, 128], help="track seeds per call")
     p.add_argument("--repeats", type=int, default=3, help="timed calls after the compile call (median)")
+    p.add_argument("--dask-workers", type=int, default=None, metavar="N",
+                   help="Dask LocalCluster workers (default: the allowed cores; 0: no Dask run)")
     p.add_argument("--child", type=int, default=None, help=argparse_suppress())
+    p.add_argument("--child-dask", type=int, default=None, help=argparse_suppress())
     a = p.parse_args(argv)
     if a.child is not None:
         print("RESULT " + json.dumps(child(a.child, a.batches, a.repeats, a.case)))
         return None
+    if a.child_dask is not None:
+        print("RESULT " + json.dumps(dask_child(a.child_dask, a.batches, a.repeats, a.case)))
+        return None
     _cli.check(p, a)
+    import importlib.util
+
     from jaxsled import runtime
 
     counts = a.devices or sorted({1, runtime.cores_allowed()})
     if any(n < 1 for n in counts) or any(b < 1 for b in a.batches) or a.repeats < 1:
         p.error(f"--devices {counts}, --batches {a.batches}, --repeats {a.repeats}: expected positive integers")
+    workers = a.dask_workers
+    if workers is None:
+        workers = runtime.cores_allowed() if importlib.util.find_spec("distributed") else 0
+    if workers < 0 or (workers and importlib.util.find_spec("distributed") is None):
+        p.error(f"--dask-workers {workers}: expected 0, or N >= 1 with the cluster extra installed "
+                "(pip install -e \".[cluster]\")")
     runs = {}
-    for n in counts:
-        cmd = [sys.executable, "-m", "experiments.benchmark_devices", "--child", str(n), "--case", a.case,
+    jobs = [(str(n), ["--child", str(n)]) for n in counts] + ([(f"dask:{workers}", ["--child-dask", str(workers)])]
+                                                             if workers else [])
+    for name, flag in jobs:
+        cmd = [sys.executable, "-m", "experiments.benchmark_devices", *flag, "--case", a.case,
                "--repeats", str(a.repeats), "--batches", *map(str, a.batches)]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
-            raise RuntimeError(f"benchmark_devices: the {n}-device process failed:\n{proc.stderr[-3000:]}")
-        runs[n] = json.loads([x for x in proc.stdout.splitlines() if x.startswith("RESULT ")][-1][7:])
-        for t in runs[n]["timings"].values():
-            print(f"[benchmark_devices] {n} device(s), batch {t['batch']}: {t['windows_per_s']:.1f} windows/s "
-                  f"(compile + first call {t['first_call_s']:.1f} s)", flush=True)
+            raise RuntimeError(f"benchmark_devices: the {name} process failed:\n{proc.stderr[-3000:]}")
+        runs[name] = json.loads([x for x in proc.stdout.splitlines() if x.startswith("RESULT ")][-1][7:])
+        for t in runs[name]["timings"].values():
+            print(f"[benchmark_devices] {name} (devices or Dask workers), batch {t['batch']}: "
+                  f"{t['windows_per_s']:.1f} windows/s (compile + first call {t['first_call_s']:.1f} s)", flush=True)
     import numpy as np
 
     _cli.start(devices=None)
     from jaxsled import records
 
-    base = np.asarray(runs[counts[0]]["values_g"])
-    ulp = {str(n): float(np.max(np.abs(np.asarray(r["values_g"]) - base) / np.spacing(np.abs(base))))
+    first = str(counts[0])
+    base = np.asarray(runs[first]["values_g"])
+    ulp = {n: float(np.max(np.abs(np.asarray(r["values_g"]) - base) / np.spacing(np.abs(base))))
            for n, r in runs.items()}
     from jaxsled import stats
 
-    means = {str(n): dict(zip(("mean_g", "se_g"), map(float, stats.mean_and_se(r["values_g"])))) for n, r in runs.items()}
-    result = dict(runs={str(n): r["timings"] for n, r in runs.items()}, ulp_against_first=ulp,
+    means = {n: dict(zip(("mean_g", "se_g"), map(float, stats.mean_and_se(r["values_g"])))) for n, r in runs.items()}
+    result = dict(runs={n: r["timings"] for n, r in runs.items()}, ulp_against_first=ulp,
                   largest_batch_mean=means,
-                  speedup={str(n): {b: runs[n]["timings"][b]["windows_per_s"] / runs[counts[0]]["timings"][b]["windows_per_s"]
-                                    for b in runs[n]["timings"]} for n in counts},
+                  speedup={n: {b: r["timings"][b]["windows_per_s"] / runs[first]["timings"][b]["windows_per_s"]
+                               for b in r["timings"]} for n, r in runs.items()},
                   machine=runtime.describe())
     records.write_json(a.out / "benchmark_devices.json", result, records.provenance(a.case_folder, a.case))
-    print(f"[benchmark_devices] speedup over {counts[0]} device(s): {result['speedup']}; ulp: {ulp}; means: {means}; "
+    print(f"[benchmark_devices] speedup over {first} device(s): {result['speedup']}; ulp: {ulp}; means: {means}; "
           f"wrote {a.out / 'benchmark_devices.json'}")
     return result
 

@@ -156,3 +156,16 @@ def test_progress_bar_on_stderr_and_quiet_silences_it(tmp_path):
                            cwd=root)
     assert "%|" not in quiet.stderr and "[reproduce_paper] integrating" not in quiet.stdout
     assert (tmp_path / "b" / "summary.json").is_file()
+
+
+def test_jaxsled_command_dispatches_to_the_jobs(tmp_path):
+    import subprocess
+    import sys
+
+    exe = str(Path(sys.executable).parent / "jaxsled")  # the installed console script
+    listing = subprocess.run([exe, "--help"], capture_output=True, text=True, check=True)
+    assert "optimise" in listing.stdout and "experiments.identify_case" in listing.stdout
+    typo = subprocess.run([exe, "optimse"], capture_output=True, text=True)
+    assert typo.returncode == 2 and "unknown command 'optimse' (did you mean 'optimise'?)" in typo.stderr
+    bad = subprocess.run([exe, "optimise", "--tracks", "1", "--out", str(tmp_path)], capture_output=True, text=True)
+    assert bad.returncode == 2 and "jaxsled optimise: error: --tracks 1: expected at least 2" in bad.stderr

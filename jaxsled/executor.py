@@ -4,9 +4,10 @@ A `Chunk` is one `montecarlo.evaluate` call: a case, designs, a block of track s
 a scheme, laid out for one device layout ("cpu:2": the platform and number of JAX devices the
 evaluation is split over). `evaluate_chunk` is the task: pure (the same chunk gives the same bits
 wherever and however often it runs), so Dask may rerun the chunk of a lost worker elsewhere. It
-turns on float64 before JAX builds anything, and refuses to run on another layout, since the
-device count moves the last bit (tests/test_montecarlo.py). The chunk carries NumPy copies of the
-case's arrays, so unpickling it on a worker builds no JAX array.
+turns on float64 before JAX builds anything, and refuses to run on another layout, which its
+key names (on CPU host devices the device count does not change the bits, tests/test_executor.py;
+across platforms nothing says the bits agree). The chunk carries NumPy copies of the case's
+arrays, so unpickling it on a worker builds no JAX array.
 
 An executor maps chunks to their values, (D, S_chunk) arrays [g], yielded as they finish:
 `InProcess()` evaluates them here one after the other; `DaskExecutor("local:N")` starts a
@@ -72,7 +73,7 @@ def evaluate_chunk(chunk):
     layout = local_layout()
     if layout != chunk.layout:
         raise RuntimeError(f"evaluate_chunk: this process has the device layout {layout}; the chunk was made for "
-                           f"{chunk.layout} (the device count moves the last bit); start the workers with the "
+                           f"{chunk.layout} (its key names that layout); start the workers with the "
                            "client's XLA_FLAGS")
     return montecarlo.evaluate(chunk.case, chunk.designs or None, chunk.seeds, chunk.window, chunk.scheme).values_g
 
@@ -183,7 +184,7 @@ class DaskExecutor(AbstractExecutor):
         found = set(layouts.values())
         if len(found) != 1:
             raise RuntimeError(f"DaskExecutor({self.address!r}): the workers have different device layouts {layouts}; "
-                               "expected one (the device count moves the last bit)")
+                               "expected one (a chunk's key names its layout)")
         return found.pop()
 
     def worker_pids(self):

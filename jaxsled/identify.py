@@ -271,18 +271,20 @@ def evaluate_points(case, parameters, points, evaluation, speed_wins, scheme=Non
     """Raw Monte-Carlo output for parameter points (P, k) in SI: rms_g (P, C, S), diag (P, S_d, 6).
 
     Configs are the evaluation's gaps in the Mach-5 window, then its speed windows at the reference
-    gap. The points are split over the local devices (padded to a multiple of their number)."""
+    gap. The points are split over the local devices, each running the one-device program on its
+    share (`sharding.per_device`)."""
     scheme = solve.DEFAULT_SCHEME() if scheme is None else scheme
     pts = np.atleast_2d(np.asarray(points, dtype=np.float64))
-    x, _ = sharding.split(jnp.asarray(pts), devices)
     w5 = evaluation.window
     gaps = np.r_[np.asarray(evaluation.gaps_m), np.full(len(speed_wins), evaluation.reference_gap_m)]
     wins = _stack([w5] * len(evaluation.gaps_m) + list(speed_wins))
     n = solve.bucket_steps(scheme.max_steps(w5.duration_s))
-    (rms, codes), (diag, dcodes) = _batch(case, tuple(parameters), x, jnp.asarray(evaluation.seeds, dtype=jnp.uint32),
-                                          (jnp.asarray(gaps), wins), evaluation, scheme, n, n)
-    rms, codes = np.asarray(rms)[: pts.shape[0]] / G_M_S2, np.asarray(codes)[: pts.shape[0]]
-    diag, dcodes = np.asarray(diag)[: pts.shape[0]], np.asarray(dcodes)[: pts.shape[0]]
+    shared = (case, tuple(parameters), jnp.asarray(evaluation.seeds, dtype=jnp.uint32), (jnp.asarray(gaps), wins),
+              evaluation, scheme)
+    (rms, codes), (diag, dcodes) = sharding.per_device(
+        lambda sh, x: _batch(sh[0], sh[1], x, *sh[2:], n, n), shared, jnp.asarray(pts), devices)
+    rms, codes = rms[: pts.shape[0]] / G_M_S2, codes[: pts.shape[0]]
+    diag, dcodes = diag[: pts.shape[0]], dcodes[: pts.shape[0]]
     failed = (codes != 0).any(axis=(1, 2)) | (dcodes != 0).any(axis=1) | ~np.isfinite(rms).all(axis=(1, 2))
     return dict(rms_g=rms, diag=diag, failed=failed)
 

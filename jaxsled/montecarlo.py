@@ -4,7 +4,7 @@ A window starts at speed vx_m_s at time t_s of the paper run (mass, thrust and a
 vx; `Window.centred` picks both so that the scored part is centred on a target speed), resting on a freshly synthesised rail segment of its own seed, settles for settle_s (not
 scored), and scores the RMS front-slipper a_y over the rest from the integrated state.
 `evaluate` runs every design point on the same segments (common random numbers) in one compiled
-vmap over designs and tracks; `experiments.window_vs_full` checks the window against whole runs.
+vmap over the design x track pairs; `experiments.window_vs_full` checks the window against whole runs.
 """
 
 from __future__ import annotations
@@ -162,12 +162,21 @@ def window_diagnostics(case, window, track, scheme, max_steps, threshold_N=1.0):
 
 
 @eqx.filter_jit
-def _grid(case, window, designs, tracks, scheme, max_steps):
-    def one(design, track):
+def _grid(shared, pairs, max_steps):
+    """RMS [m/s^2] and result codes of each (design index, track index) row of pairs (B, 2), B >= 2.
+
+    One vmap over the pairs, flat, so that a window's bits do not depend on the batch: measured
+    bitwise for B = 2-128 on dang2022 and its rigid and release variants (10 ms windows). A vmap
+    over designs, then tracks, compiled to code whose last bits followed the grid's shape (on
+    dang2022, 1 x 1 against 1-3 designs x 2-17 tracks: 6-121 ulp over a 10 ms window), and B = 1,
+    a batch axis XLA simplifies away, changed the bits on dang2022 too (`evaluate` pads to B >= 2)."""
+    case, window, designs, tracks, scheme = shared
+
+    def one(pair):
+        design, track = (jax.tree.map(lambda a: a[i], tree) for i, tree in zip(pair, (designs, tracks)))
         return window_rms(apply_design(case, design), window, track, scheme, max_steps)
 
-    over_tracks = jax.vmap(one, in_axes=(None, 0))
-    return jax.vmap(over_tracks, in_axes=(0, None))(designs, tracks)
+    return jax.vmap(one)(pairs)
 
 
 class MCResult(eqx.Module):
@@ -199,8 +208,9 @@ def evaluate(case, designs=None, seeds=range(32), window=Window(), scheme=None, 
     Every design sees the same track segments (one per seed), so differences between designs are
     not confounded by different rails. spectra: TrackSpectrum list (PSD classes or amplitudes) to
     sample instead of the case's, each with every seed (see `window_tracks`). One compiled vmap
-    over designs and tracks, the tracks split over `devices` (default: all local devices; see
-    `jaxsled.sharding`).
+    over the design x track pairs, split over `devices` (default: all local devices; see
+    `jaxsled.sharding`). A (design, track, window, scheme) gives the same bits in any batch, chunk
+    or order, on one CPU host device or two (tests/test_montecarlo.py; see `_grid`).
     """
     designs, n_designs = check_designs(case, designs)
     seeds = np.atleast_1d(np.asarray(seeds))
@@ -213,10 +223,13 @@ def evaluate(case, designs=None, seeds=range(32), window=Window(), scheme=None, 
     scheme = solve.DEFAULT_SCHEME() if scheme is None else scheme
     n = solve.bucket_steps(scheme.max_steps(window.duration_s))
     batched = {k: jnp.asarray(v) for k, v in designs.items()}
-    split_tracks, n_tracks = sharding.split(tracks, devices)  # tracks over the local devices
-    rms, codes = _grid(case, window, batched if designs else {"gap_m": jnp.asarray(case.slippers.gap_m)[None]},
-                       split_tracks, scheme, n)
-    codes, values = np.asarray(codes)[:, :n_tracks], np.asarray(rms)[:, :n_tracks] / G_M_S2
+    designs = batched if designs else {"gap_m": jnp.asarray(case.slippers.gap_m)[None]}
+    n_tracks = sharding.batch_size(tracks)
+    pairs = np.stack(np.divmod(np.arange(n_designs * n_tracks), n_tracks), axis=1)  # design-major
+    rms, codes = sharding.per_device(lambda sh, p: _grid(sh, p, n), (case, window, designs, tracks, scheme),
+                                     jnp.asarray(pairs, dtype=jnp.int32), devices, min_share=2)
+    shape = (n_designs, n_tracks)
+    codes, values = codes[:pairs.shape[0]].reshape(shape), rms[:pairs.shape[0]].reshape(shape) / G_M_S2
     if np.any(codes != 0) or not np.all(np.isfinite(values)):
         bad = np.argwhere((codes != 0) | ~np.isfinite(values))[0]
         if codes[tuple(bad)] == OFF_SEGMENT:

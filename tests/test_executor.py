@@ -40,10 +40,34 @@ def in_process(case, tmp_path_factory):
 
 def test_chunked_sweep_matches_one_evaluation(case, in_process):
     """On one device, chunks of seeds give the bits of one evaluation of the whole grid (the gap
-    sweep before chunking); on two host devices the sharded program moves the last bits with the
-    per-device batch (measured on dang2022: up to 11 ulp over a 10 ms window, 46 over 30 ms)."""
+    sweep before chunking); two host devices: the next test."""
     whole = montecarlo.evaluate(case, GAPS, SEEDS, W, tracks=montecarlo.window_tracks(case, W, SEEDS)).values_g
     assert in_process.shape == (2, 4) and np.array_equal(in_process, whole)
+
+
+def test_chunked_sweep_on_two_host_devices_matches_one_device(in_process, tmp_path):
+    """A fresh process with two XLA host devices: the sweep in chunks of 1 and of 2 seeds and in
+    one evaluation gives the bits of this process's one-device sweep (when the devices ran one
+    partitioned program, the one evaluation of 4 seeds was 5 ulp off over this window, and 11
+    over 10 ms; chunks of 1-2 seeds, one per device, happened to agree)."""
+    code = ("import os, sys\n"
+            "os.environ['XLA_FLAGS'] = '--xla_force_host_platform_device_count=2'\n"
+            "import numpy as np, jaxsled\n"
+            "from jaxsled import executor, montecarlo, solve, store\n"
+            "assert executor.local_layout() == 'cpu:2'\n"
+            "case = jaxsled.load_case('dang2022')\n"
+            f"gaps, seeds = {{'gap_m': np.array({GAPS['gap_m'].tolist()})}}, np.array({SEEDS.tolist()})\n"
+            f"w = montecarlo.Window(duration_s={W.duration_s}, settle_s={W.settle_s})\n"
+            "for size in (1, 2):\n"
+            "    chunks = executor.make_chunks(case, gaps, seeds, w, solve.DEFAULT_SCHEME(), size, 'cpu:2')\n"
+            "    st = store.ResultStore(os.path.join(sys.argv[1], f'store{size}'))\n"
+            "    v = store.run_chunks(executor.InProcess(), st, chunks, progress=False, label='sweep')\n"
+            "    np.save(os.path.join(sys.argv[1], f'chunks{size}.npy'), v)\n"
+            "np.save(os.path.join(sys.argv[1], 'whole.npy'), montecarlo.evaluate(case, gaps, seeds, w).values_g)\n")
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    for name in ("chunks1", "chunks2", "whole"):
+        assert np.array_equal(np.load(tmp_path / f"{name}.npy"), in_process), name
 
 
 def test_interrupted_run_resumed_matches_uninterrupted(case, in_process, tmp_path):

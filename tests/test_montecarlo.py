@@ -87,18 +87,17 @@ def test_ratio_of_means_and_its_standard_error():
     assert r == pytest.approx(1.0) and se == pytest.approx(np.std(a - b, ddof=1) / 2 / b.mean())
 
 
-@pytest.mark.parametrize("name, maxulp", [("dang2022_rigid", 4), ("dang2022", 16)])
-def test_common_random_numbers_identified_cases(name, maxulp):
+@pytest.mark.parametrize("name", ["dang2022_rigid", "dang2022"])
+def test_common_random_numbers_identified_cases(name):
     """The identified cases (band spectrum, aero fluctuation; dang2022 with compliant slippers): the
-    same (design, seed) in one batch gives the same bits, and in batches of another composition the
-    same value to rounding (batch composition moves the last bits: measured 1-4 ulp on the rigid
-    case and 9 on the compliant one over this 4 ms window; the release case is bitwise, test above)."""
+    same (design, seed) gives the same bits in one batch and in batches of another size and
+    composition (before the flat vmap of montecarlo._grid: 1-4 ulp apart on the rigid case, 9 on
+    the compliant one, over this 4 ms window)."""
     case = jaxsled.load_case(name)
     res = montecarlo.evaluate(case, {"gap_m": np.array([2e-3, 2e-3])}, [7, 8], SHORT)
     assert np.array_equal(res.values_g[0], res.values_g[1])
     other = montecarlo.evaluate(case, {"gap_m": np.array([2e-3])}, [7, 9], SHORT)
-    np.testing.assert_array_max_ulp(other.values_g[0, 0], res.values_g[0, 0], maxulp=maxulp)
-    assert other.values_g[0, 1] != res.values_g[0, 1]
+    assert other.values_g[0, 0] == res.values_g[0, 0] and other.values_g[0, 1] != res.values_g[0, 1]
 
 
 def test_window_longer_than_its_segment_is_an_error(release_case):
@@ -110,40 +109,34 @@ def test_window_longer_than_its_segment_is_an_error(release_case):
                             tracks=tracks)
 
 
-def _two_device_run():
-    """A fresh process with two XLA host devices: the tracks split over both (5 tracks: one padded)
-    and the same evaluation on one device; returns the max difference in ulp and whether bitwise."""
+def test_evaluate_independent_of_devices_batch_and_order():
+    """A fresh process with two XLA host devices, on dang2022 (compliant slippers: the case whose
+    bits moved most, up to 54 ulp over this 10 ms window, when the batch was one partitioned
+    program): the same (design, seed) gives the same bits on 1 and 2 devices, in one batch of 5
+    tracks (one padded) or in calls of 2 + 3, in another order, and alone."""
     import os
     import subprocess
     import sys
 
     code = ("import os\n"
-            "os.environ['XLA_FLAGS'] = '--xla_force_host_platform_device_count=2 --xla_cpu_multi_thread_eigen=false'\n"
+            "os.environ['XLA_FLAGS'] = '--xla_force_host_platform_device_count=2'\n"
             "import jax, numpy as np, jaxsled\n"
             "from jaxsled import montecarlo\n"
             "jaxsled.enable_float64()\n"
             "assert len(jax.devices()) == 2\n"
-            "case = jaxsled.load_case('dang2022_release')\n"
+            "case = jaxsled.load_case('dang2022')\n"
             "w = montecarlo.Window(duration_s=0.01, settle_s=0.002)\n"
             "d = {'gap_m': np.array([1.5e-3, 2.5e-3])}\n"
-            "two = montecarlo.evaluate(case, d, [3, 4, 5, 6, 7], w).values_g\n"
-            "one = montecarlo.evaluate(case, d, [3, 4, 5, 6, 7], w, devices=jax.devices()[:1]).values_g\n"
-            "ulp = np.max(np.abs(one - two) / np.spacing(np.abs(one)))\n"
-            "print('RESULT', one.shape, float(ulp), bool(np.array_equal(one, two)))\n")
+            "seeds = np.array([3, 4, 5, 6, 7])\n"
+            "ev = lambda designs, s, devices=None: montecarlo.evaluate(case, designs, s, w, devices=devices).values_g\n"
+            "two = ev(d, seeds)\n"
+            "runs = dict(one_device=ev(d, seeds, jax.devices()[:1]),\n"
+            "            calls_2_3=np.concatenate([ev(d, seeds[:2]), ev(d, seeds[2:])], axis=1),\n"
+            "            reversed=ev(d, seeds[::-1])[:, ::-1],\n"
+            "            alone=np.array([[ev({'gap_m': g[None]}, [s])[0, 0] for s in seeds] for g in d['gap_m']]))\n"
+            "print('RESULT', two.shape, *(f'{k}={np.array_equal(v, two)}' for k, v in runs.items()))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600,
                          env={**os.environ, "JAX_ENABLE_X64": "1"})
     assert out.returncode == 0, out.stderr[-2000:]
     line = [x for x in out.stdout.splitlines() if x.startswith("RESULT")][0]
-    assert line.startswith("RESULT (2, 5)")
-    _, _, _, ulp, bitwise = line.split()
-    return float(ulp), bitwise == "True"
-
-
-def test_evaluate_on_two_host_devices_matches_one_to_rounding():
-    ulp, _ = _two_device_run()
-    assert ulp <= 4
-
-
-@pytest.mark.xfail(strict=True, reason="known: the two-device program differs from the one-device one by 1 ulp")
-def test_evaluate_on_two_host_devices_matches_one_bitwise():
-    assert _two_device_run()[1]
+    assert line == "RESULT (2, 5) one_device=True calls_2_3=True reversed=True alone=True", line

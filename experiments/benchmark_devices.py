@@ -77,10 +77,10 @@ def dask_child(n_workers, batches, repeats, case_name):
     w = montecarlo.Window()
     out, values = {}, None
     with executor.DaskExecutor(f"local:{n_workers}") as ex:
-        layout = ex.layout()
+        platform = ex.platform()
         for b in batches:
             chunks = executor.make_chunks(case, None, np.arange(1000, 1000 + b), w, solve.DEFAULT_SCHEME(),
-                                          -(-b // n_workers), layout)
+                                          -(-b // n_workers), platform)
 
             def run():
                 got = dict(ex.map_unordered(chunks))

@@ -1,19 +1,18 @@
 """Executors: where the chunks of a Monte-Carlo grid are evaluated (this process, or a Dask cluster).
 
 A `Chunk` is one `montecarlo.evaluate` call: a case, designs, a block of track seeds, a window and
-a scheme, laid out for one device layout ("cpu:2": the platform and number of JAX devices the
-evaluation is split over). `evaluate_chunk` is the task: pure (the same chunk gives the same bits
-wherever and however often it runs), so Dask may rerun the chunk of a lost worker elsewhere. It
-turns on float64 before JAX builds anything, and refuses to run on another layout, which its
-key names (on CPU host devices the device count does not change the bits, tests/test_executor.py;
-across platforms nothing says the bits agree). The chunk carries NumPy copies of the case's
-arrays, so unpickling it on a worker builds no JAX array.
+a scheme, made for one JAX platform ("cpu", "gpu"). `evaluate_chunk` is the task: pure (the same
+chunk gives the same bits wherever and however often it runs, on any number of devices of its
+platform: tests/test_montecarlo.py, tests/test_executor.py), so Dask may rerun the chunk of a lost
+worker elsewhere. It turns on float64 before JAX builds anything, and refuses to run on another
+platform, which its key names (across platforms nothing says the bits agree). The chunk carries
+NumPy copies of the case's arrays, so unpickling it on a worker builds no JAX array.
 
 An executor maps chunks to their values, (D, S_chunk) arrays [g], yielded as they finish:
 `InProcess()` evaluates them here one after the other; `DaskExecutor("local:N")` starts a
 LocalCluster of N single-threaded worker processes that run with this process's XLA_FLAGS (so they
 compile the program this process would); `DaskExecutor("tcp://HOST:PORT")` joins a running
-scheduler, whose workers must all have one layout. `jaxsled.store.run_chunks` adds the result
+scheduler, whose workers must all run one platform. `jaxsled.store.run_chunks` adds the result
 store and the progress bar. Dask is the optional extra `cluster` (pip install -e ".[cluster]").
 """
 
@@ -33,14 +32,14 @@ from . import montecarlo, records, runtime, solve, track
 
 class Chunk(eqx.Module):
     """One evaluation: designs {field: (D,) or (D, n_slippers)} x seeds (S,) on the same tracks,
-    for `window` with `scheme`, on the device layout `layout` (e.g. "cpu:2")."""
+    for `window` with `scheme`, on the JAX platform `platform` ("cpu", "gpu")."""
 
     case: object
     designs: dict
     seeds: np.ndarray
     window: montecarlo.Window
     scheme: solve.Scheme
-    layout: str = eqx.field(static=True)
+    platform: str = eqx.field(static=True)
 
 
 def host_copy(tree):
@@ -48,7 +47,7 @@ def host_copy(tree):
     return jax.tree.map(lambda x: np.asarray(x) if isinstance(x, jax.Array) else x, tree)
 
 
-def make_chunks(case, designs, seeds, window, scheme, chunk_tracks, layout):
+def make_chunks(case, designs, seeds, window, scheme, chunk_tracks, platform):
     """The grid designs x seeds cut into chunks of at most chunk_tracks consecutive seeds, in seed order."""
     if not (isinstance(chunk_tracks, (int, np.integer)) and chunk_tracks >= 1):
         raise ValueError(f"make_chunks: chunk_tracks = {chunk_tracks!r}; expected an integer >= 1")
@@ -57,24 +56,22 @@ def make_chunks(case, designs, seeds, window, scheme, chunk_tracks, layout):
     designs, _ = montecarlo.check_designs(case, designs)
     seeds = track.check_seeds(seeds)
     case = host_copy(case)
-    return [Chunk(case, designs, seeds[i:i + chunk_tracks], window, scheme, layout)
+    return [Chunk(case, designs, seeds[i:i + chunk_tracks], window, scheme, platform)
             for i in range(0, seeds.size, chunk_tracks)]
 
 
-def local_layout():
-    """The layout of this process's JAX devices: "<platform>:<count>", e.g. "cpu:2"."""
+def local_platform():
+    """The JAX platform of this process's devices ("cpu", "gpu"); float64 turned on first."""
     runtime.enable_float64()
-    devices = jax.devices()
-    return f"{devices[0].platform}:{len(devices)}"
+    return jax.devices()[0].platform
 
 
 def evaluate_chunk(chunk):
-    """The task: RMS front a_y [g] of the chunk, shape (D, S_chunk); float64 on, on the chunk's layout."""
-    layout = local_layout()
-    if layout != chunk.layout:
-        raise RuntimeError(f"evaluate_chunk: this process has the device layout {layout}; the chunk was made for "
-                           f"{chunk.layout} (its key names that layout); start the workers with the "
-                           "client's XLA_FLAGS")
+    """The task: RMS front a_y [g] of the chunk, shape (D, S_chunk); float64 on, on the chunk's platform."""
+    platform = local_platform()
+    if platform != chunk.platform:
+        raise RuntimeError(f"evaluate_chunk: this process runs on {platform}; the chunk was made for "
+                           f"{chunk.platform} (its key names that platform)")
     return montecarlo.evaluate(chunk.case, chunk.designs or None, chunk.seeds, chunk.window, chunk.scheme).values_g
 
 
@@ -93,9 +90,9 @@ def digest(tree):
 
 def chunk_key(chunk):
     """The chunk's key (32 hex digits): a hash of the case's content, designs, seeds, window, scheme
-    (its name, step and solver), device layout and the package version."""
+    (its name, step and solver), platform and the package version."""
     parts = [digest(x) for x in (chunk.case, chunk.designs, chunk.seeds, chunk.window, chunk.scheme)]
-    parts += [chunk.layout, str(records.package_version())]
+    parts += [chunk.platform, str(records.package_version())]
     return hashlib.sha256("|".join(parts).encode()).hexdigest()[:32]
 
 
@@ -103,8 +100,8 @@ class AbstractExecutor(abc.ABC):
     """Maps chunks to their values; a context manager that releases what it started."""
 
     @abc.abstractmethod
-    def layout(self):
-        """The device layout the chunks are evaluated on ("cpu:2")."""
+    def platform(self):
+        """The JAX platform the chunks are evaluated on ("cpu", "gpu")."""
 
     @abc.abstractmethod
     def map_unordered(self, chunks):
@@ -124,8 +121,8 @@ class AbstractExecutor(abc.ABC):
 class InProcess(AbstractExecutor):
     """Evaluate the chunks in this process, one after the other, on all its JAX devices."""
 
-    def layout(self):
-        return local_layout()
+    def platform(self):
+        return local_platform()
 
     def map_unordered(self, chunks):
         for i, chunk in enumerate(chunks):
@@ -179,12 +176,12 @@ class DaskExecutor(AbstractExecutor):
             self.client = Client(arg, timeout=connect_timeout_s)
             self.client.wait_for_workers(1, timeout=connect_timeout_s)
 
-    def layout(self):
-        layouts = self.client.run(local_layout)
-        found = set(layouts.values())
+    def platform(self):
+        platforms = self.client.run(local_platform)
+        found = set(platforms.values())
         if len(found) != 1:
-            raise RuntimeError(f"DaskExecutor({self.address!r}): the workers have different device layouts {layouts}; "
-                               "expected one (a chunk's key names its layout)")
+            raise RuntimeError(f"DaskExecutor({self.address!r}): the workers run on different platforms {platforms}; "
+                               "expected one (a chunk's key names its platform)")
         return found.pop()
 
     def worker_pids(self):
@@ -213,7 +210,7 @@ class DaskExecutor(AbstractExecutor):
             d = digest(c.case)
             if d not in cases:
                 cases[d] = self.client.submit(_same, c.case, key=f"jaxsled-case-{d[:32]}", pure=True)
-            bare = Chunk(None, c.designs, c.seeds, c.window, c.scheme, c.layout)
+            bare = Chunk(None, c.designs, c.seeds, c.window, c.scheme, c.platform)
             fut = self.client.submit(_evaluate_on, cases[d], bare, key=f"jaxsled-chunk-{chunk_key(c)}", pure=True)
             futures[fut] = i
         return cases, futures
@@ -234,7 +231,7 @@ def _same(x):
 def _evaluate_on(case, bare_chunk):
     """The Dask task: evaluate_chunk of the chunk with its case (sent once, as the result of another task)."""
     c = bare_chunk
-    return evaluate_chunk(Chunk(case, c.designs, c.seeds, c.window, c.scheme, c.layout))
+    return evaluate_chunk(Chunk(case, c.designs, c.seeds, c.window, c.scheme, c.platform))
 
 
 def open_executor(cluster):

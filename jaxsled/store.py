@@ -2,7 +2,7 @@
 
 `ResultStore(folder)` keeps one NumPy .npz file per finished chunk, named by its key
 (`executor.chunk_key`: a hash of the case's content, designs, seeds, window, scheme, device
-layout and package version), and index.json listing them. Every file is written atomically
+platform and package version), and index.json listing them. Every file is written atomically
 (records.atomic_write_bytes: a temporary file in the same folder, then a rename), so after an
 interrupt (Ctrl-C or a kill) the folder holds complete chunks only. `run_chunks` evaluates what
 the store lacks through an executor, stores each chunk as it finishes, shows a tqdm bar on stderr
@@ -73,8 +73,8 @@ class ResultStore:
 
 
 def chunk_meta(chunk, label):
-    """The index entry of a chunk: the stage's label, its seeds, design count and layout."""
-    return dict(label=label, seeds=chunk.seeds, designs=_n_designs(chunk), layout=chunk.layout)
+    """The index entry of a chunk: the stage's label, its seeds, design count and platform."""
+    return dict(label=label, seeds=chunk.seeds, designs=_n_designs(chunk), platform=chunk.platform)
 
 
 def _n_designs(chunk):

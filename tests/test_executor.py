@@ -26,9 +26,9 @@ def case():
     return jaxsled.load_case("dang2022")  # the gap sweep's case
 
 
-def chunks_of(case, size=2, seeds=SEEDS, window=W, scheme=None, layout=None):
+def chunks_of(case, size=2, seeds=SEEDS, window=W, scheme=None, platform=None):
     return executor.make_chunks(case, GAPS, seeds, window, solve.DEFAULT_SCHEME() if scheme is None else scheme,
-                                size, executor.local_layout() if layout is None else layout)
+                                size, executor.local_platform() if platform is None else platform)
 
 
 @pytest.fixture(scope="module")
@@ -54,12 +54,13 @@ def test_chunked_sweep_on_two_host_devices_matches_one_device(in_process, tmp_pa
             "os.environ['XLA_FLAGS'] = '--xla_force_host_platform_device_count=2'\n"
             "import numpy as np, jaxsled\n"
             "from jaxsled import executor, montecarlo, solve, store\n"
-            "assert executor.local_layout() == 'cpu:2'\n"
+            "import jax\n"
+            "assert executor.local_platform() == 'cpu' and len(jax.devices()) == 2\n"
             "case = jaxsled.load_case('dang2022')\n"
             f"gaps, seeds = {{'gap_m': np.array({GAPS['gap_m'].tolist()})}}, np.array({SEEDS.tolist()})\n"
             f"w = montecarlo.Window(duration_s={W.duration_s}, settle_s={W.settle_s})\n"
             "for size in (1, 2):\n"
-            "    chunks = executor.make_chunks(case, gaps, seeds, w, solve.DEFAULT_SCHEME(), size, 'cpu:2')\n"
+            "    chunks = executor.make_chunks(case, gaps, seeds, w, solve.DEFAULT_SCHEME(), size, 'cpu')\n"
             "    st = store.ResultStore(os.path.join(sys.argv[1], f'store{size}'))\n"
             "    v = store.run_chunks(executor.InProcess(), st, chunks, progress=False, label='sweep')\n"
             "    np.save(os.path.join(sys.argv[1], f'chunks{size}.npy'), v)\n"
@@ -92,7 +93,7 @@ def test_store_key_follows_case_seeds_window_scheme(case):
     changed = [chunks_of(stiffer)[0], chunks_of(case, seeds=SEEDS + 1)[0],
                chunks_of(case, window=montecarlo.Window(duration_s=0.006, settle_s=0.002))[0],
                chunks_of(case, scheme=solve.symplectic_euler(4e-6))[0], chunks_of(case, scheme=solve.rk4(5e-6))[0],
-               chunks_of(case, layout="cpu:2")[0]]
+               chunks_of(case, platform="gpu")[0]]
     keys = [executor.chunk_key(c) for c in changed]
     assert base not in keys and len(set(keys)) == len(keys)
 
@@ -177,7 +178,7 @@ def dask_local():
 
 
 def test_dask_local_cluster_matches_in_process(case, in_process, dask_local, tmp_path):
-    assert dask_local.layout() == executor.local_layout() and len(dask_local.worker_pids()) == 2
+    assert dask_local.platform() == executor.local_platform() and len(dask_local.worker_pids()) == 2
     values = store.run_chunks(dask_local, store.ResultStore(tmp_path), chunks_of(case), progress=False, label="sweep")
     assert np.array_equal(values, in_process)
 

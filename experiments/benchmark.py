@@ -22,12 +22,12 @@ import time
 
 from experiments import _cli
 
-SCHEMES = ("rk4", "symplectic_euler", "tsit5", "kvaerno3", "kvaerno5")
+SCHEMES = ("rk4", "symplectic_euler", "symplectic_euler_derived", "tsit5", "kvaerno3", "kvaerno5")
 BATCHES = (1, 32, 128)
 ACCURACY_SEEDS = 32  # default; --accuracy-seeds takes one of BATCHES
 
 
-def make_scheme(name):
+def make_scheme(name, case):
     import diffrax
 
     from jaxsled import solve
@@ -35,6 +35,7 @@ def make_scheme(name):
     return {
         "rk4": lambda: solve.rk4(1e-5),
         "symplectic_euler": lambda: solve.symplectic_euler(5e-6),
+        "symplectic_euler_derived": lambda: solve.symplectic_euler(solve.derived_step_s(case)),
         "tsit5": lambda: solve.adaptive(diffrax.Tsit5(), rtol=1e-6, atol=1e-9, dtmax_s=2e-5),
         "kvaerno3": lambda: solve.implicit(diffrax.Kvaerno3(), rtol=1e-6, atol=1e-9, dtmax_s=2e-5),
         "kvaerno5": lambda: solve.implicit(diffrax.Kvaerno5(), rtol=1e-6, atol=1e-9, dtmax_s=2e-5),
@@ -164,11 +165,11 @@ def main(argv=None):
                   schemes={})
     log = _cli.log_fn(a)
     log(f"[benchmark] {case.name}, {n_devices} devices; reference RK4 dt=1e-6 s on {a.accuracy_seeds} seeds")
-    ref_stats, ref_rms = windows(case, make_scheme("reference"), a.accuracy_seeds)
+    ref_stats, ref_rms = windows(case, make_scheme("reference", case), a.accuracy_seeds)
     record["reference"] = dict(scheme="rk4(dt=1e-06)", **ref_stats)
     ref_rms = np.array(ref_rms)
     for name in a.schemes:
-        entry = {"scheme": make_scheme(name).name}
+        entry = {"scheme": make_scheme(name, case).name}
         log(f"[benchmark] {name}: windows")
         entry["windows"] = []
         rms32 = None
@@ -180,14 +181,14 @@ def main(argv=None):
                 if projected > a.budget_s:
                     entry["windows"].append(dict(batch=batch, skipped=f"projected {projected:.0f} s > budget"))
                     continue
-            stats, rms = windows(case, make_scheme(name), batch, a.repeats)
+            stats, rms = windows(case, make_scheme(name, case), batch, a.repeats)
             entry["windows"].append(stats)
             log(f"[benchmark]   batch {batch}: {stats['windows_per_s']:.1f} windows/s")
             if batch == a.accuracy_seeds:
                 rms32 = np.array(rms)
         if rms32 is None:
             log(f"[benchmark]   accuracy batch of {a.accuracy_seeds} seeds")
-            rms32 = np.array(windows(case, make_scheme(name), a.accuracy_seeds)[1])
+            rms32 = np.array(windows(case, make_scheme(name, case), a.accuracy_seeds)[1])
         if rms32 is not None:
             d = rms32 - ref_rms
             mean, ref_mean = float(rms32.mean()), float(ref_rms.mean())
@@ -205,17 +206,17 @@ def main(argv=None):
             entry["full_run"] = dict(skipped=f"projected {projected_full:.0f} s > budget from the batch-1 window")
         else:
             log(f"[benchmark] {name}: whole paper run")
-            entry["full_run"] = full_run(case, make_scheme(name), a.repeats)
+            entry["full_run"] = full_run(case, make_scheme(name, case), a.repeats)
             log(f"[benchmark]   {entry['full_run']['wall_s']:.2f} s, {entry['full_run']['us_per_step']:.2f} us/step")
         record["schemes"][name] = entry
         records.write_json(a.out / "benchmark.json", record, prov)
     log("[benchmark] Monte-Carlo evaluator: 9 gaps x 32 tracks (designs x tracks in one vmap, split over the devices)")
-    record["montecarlo"] = grid(case, make_scheme("symplectic_euler"), 9, 32, a.repeats)
+    record["montecarlo"] = grid(case, make_scheme("symplectic_euler", case), 9, 32, a.repeats)
     log(f"[benchmark]   {record['montecarlo']['windows_per_s']:.1f} windows/s")
     records.write_json(a.out / "benchmark.json", record, prov)
     if not a.no_wear:
         log("[benchmark] wear surrogate and two-pass workflow (default scheme)")
-        record["wear"] = _wear_costs(case, a.case_folder, make_scheme("symplectic_euler"), a.repeats)
+        record["wear"] = _wear_costs(case, a.case_folder, make_scheme("symplectic_euler", case), a.repeats)
         log(f"[benchmark]   {record['wear']['surrogate_s_per_speed_point'] * 1e3:.3f} ms per speed point; "
               f"two-pass / forward = {record['wear']['two_pass_over_forward']:.2f}")
         records.write_json(a.out / "benchmark.json", record, prov)

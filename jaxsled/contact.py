@@ -7,6 +7,7 @@ damping c [N s/m], DMAX [m], force [N].
 from __future__ import annotations
 
 import abc
+import math
 
 import equinox as eqx
 import jax
@@ -58,6 +59,15 @@ def two_sided_force(law, z, z_dot, gap, K, e, c, dmax):
 def ln_damping_from_restitution(K, e, restitution, v0):
     """Lankarani-Nikravesh hysteresis factor chi [s/m]: F = K d^e (1 + chi d_dot), chi = 3 (1 - e_r^2) / (4 v0)."""
     return 3.0 * (1.0 - restitution**2) / (4.0 * v0)
+
+
+def impact_duration_s(K, e, mass_kg, speed_m_s):
+    """Duration [s] of an undamped impact of a mass [kg] at speed_m_s [m/s] on F = K d^e (Hertz-type):
+    2 (d_max / v) sqrt(pi) Gamma(1 + 1/n) / Gamma(1/2 + 1/n), n = e + 1, d_max = (n m v^2 / (2 K))^(1/n)
+    (energy balance m v^2 / 2 = K d_max^n / n; e = 1 gives half the period, pi sqrt(m / K))."""
+    n = e + 1.0
+    d_max = (n * mass_kg * speed_m_s**2 / (2.0 * K)) ** (1.0 / n)
+    return 2.0 * d_max / speed_m_s * math.sqrt(math.pi) * math.gamma(1.0 + 1.0 / n) / math.gamma(0.5 + 1.0 / n)
 
 
 def static_sag(load_N, K, e):

@@ -147,6 +147,40 @@ def implicit(solver=None, rtol=1e-6, atol=1e-9, dtmax_s=2e-5):
                   dtmax_s=dtmax_s)
 
 
+def time_scales_s(case, t_s=9.1781, vx_m_s=1700.0, impact_speed_m_s=1.0):
+    """The case's shortest time scales [s] at time t_s of the run and speed vx_m_s [m/s]: the front
+    slipper's contact (an undamped impact at impact_speed_m_s of the mass that hits the rail: the shoe
+    on a compliant mount, else the sled's effective mass at the slipper, 1 / (1/M + xi^2/I)), the
+    mount's period 2 pi sqrt(m / k) (None for rigid slippers), and the passage of the rail's shortest
+    wave, lambda_min / vx. A fixed step should resolve the shortest with several steps."""
+    from .contact import impact_duration_s
+
+    sl = case.slippers
+    K, e, xi = (float(np.asarray(a)[0]) for a in (sl.stiffness, sl.exponent, sl.xi_m))
+    if case.mount is not None:
+        m = float(case.mount.mass_kg)
+        mount = 2 * math.pi * math.sqrt(m / float(case.mount.stiffness_N_per_m))
+    else:
+        mass, inertia = (float(v) for v in case.loads.mass_and_inertia(t_s))
+        m, mount = 1.0 / (1.0 / mass + xi**2 / inertia), None
+    wave = None if case.spectrum is None else float(case.spectrum.shortest_wavelength_m) / vx_m_s
+    return dict(contact_s=impact_duration_s(K, e, m, impact_speed_m_s), mount_s=mount, rail_wave_s=wave,
+                impact_mass_kg=m, impact_speed_m_s=impact_speed_m_s)
+
+
+def derived_step_s(case, steps_per_scale=12, **scales_kw):
+    """A fixed step [s] for the case: its shortest time scale (`time_scales_s`) over steps_per_scale,
+    rounded down to two significant digits, so that it follows the case's contact, mount and rail.
+    12 steps: on dang2022 1.9e-5 s; symplectic Euler at 2e-5 and 3e-5 s met the accuracy target on
+    1024 Mach-5 windows (docs/results.md, "The step from the case's time scales")."""
+    if not steps_per_scale >= 1:
+        raise ValueError(f"derived_step_s: steps_per_scale = {steps_per_scale}; expected >= 1")
+    ts = time_scales_s(case, **scales_kw)
+    dt = min(v for k, v in ts.items() if k in ("contact_s", "mount_s", "rail_wave_s") and v is not None) / steps_per_scale
+    exponent = math.floor(math.log10(dt)) - 1
+    return float(f"{math.floor(dt / 10.0**exponent)}e{exponent}")
+
+
 # The default is the cheapest scheme that met the accuracy target in `experiments.benchmark`
 # (ensemble-mean RMS within 3 % and 2 standard errors of RK4 at dt = 1e-6 s); see docs/results.md.
 DEFAULT_SCHEME = symplectic_euler

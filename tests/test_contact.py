@@ -115,3 +115,40 @@ def test_contact_laws_are_checked(release_case):
         SmoothContact(width_m=-1.0)
     with pytest.raises(TypeError, match="contact = 'exact'; expected a contact law"):
         dataclasses.replace(release_case, contact="exact")
+
+
+@pytest.mark.parametrize("e", [1.0, 1.5, 2.2])
+def test_impact_duration_against_an_integrated_impact(e):
+    """The closed form against an impact integrated with small RK4 steps (m x'' = -K x^e from x = 0 at v0)."""
+    import numpy as np
+
+    K, m, v0 = 1.5e11, 11.6, 0.8
+    t_c = contact.impact_duration_s(K, e, m, v0)
+    if e == 1.0:
+        assert t_c == pytest.approx(np.pi * np.sqrt(m / K), rel=1e-12)
+    dt = t_c / 20000
+    f = lambda s: np.array([s[1], -K * max(s[0], 0.0) ** e / m])  # noqa: E731
+    s, t = np.array([0.0, v0]), 0.0
+    while True:
+        k1 = f(s); k2 = f(s + dt / 2 * k1); k3 = f(s + dt / 2 * k2); k4 = f(s + dt * k3)  # noqa: E702
+        nxt = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if nxt[0] < 0:
+            t += dt * s[0] / (s[0] - nxt[0])
+            break
+        s, t = nxt, t + dt
+    assert t == pytest.approx(t_c, rel=1e-4)
+
+
+def test_derived_step_follows_the_case(paper_case):
+    import equinox as eqx
+
+    base = solve.time_scales_s(paper_case)
+    assert base["rail_wave_s"] == pytest.approx(paper_case.spectrum.shortest_wavelength_m / 1700.0)
+    assert solve.derived_step_s(paper_case) <= min(v for v in (base["contact_s"], base["mount_s"], base["rail_wave_s"])
+                                                   if v) / 12
+    # a contact 1e4 times stiffer becomes the shortest scale and sets the step
+    stiff = eqx.tree_at(lambda c: c.slippers.stiffness, paper_case, paper_case.slippers.stiffness * 1e4)
+    t_c = solve.time_scales_s(stiff)["contact_s"]
+    assert t_c < base["rail_wave_s"] and 0.9 * t_c / 12 <= solve.derived_step_s(stiff) <= t_c / 12
+    with pytest.raises(ValueError, match="steps_per_scale = 0"):
+        solve.derived_step_s(paper_case, 0)

@@ -22,6 +22,7 @@ import subprocess
 import sys
 
 from experiments import _cli
+from experiments.benchmark import _first_and_median
 
 
 def child(n_devices, batches, repeats, case_name):
@@ -30,8 +31,6 @@ def child(n_devices, batches, repeats, case_name):
 
     os.environ["XLA_FLAGS"] = (f"--xla_force_host_platform_device_count={n_devices} "
                                "--xla_cpu_multi_thread_eigen=false")
-    import time
-
     import jax
     import numpy as np
 
@@ -46,15 +45,8 @@ def child(n_devices, batches, repeats, case_name):
     for b in batches:
         seeds = np.arange(1000, 1000 + b)
         tracks = montecarlo.window_tracks(case, w, seeds)
-        t = time.perf_counter()
-        res = montecarlo.evaluate(case, None, seeds, w, tracks=tracks)
-        first = time.perf_counter() - t
-        times = []
-        for _ in range(repeats):
-            t = time.perf_counter()
-            montecarlo.evaluate(case, None, seeds, w, tracks=tracks)
-            times.append(time.perf_counter() - t)
-        steady = float(np.median(times))
+        res, first, steady, _ = _first_and_median(lambda: montecarlo.evaluate(case, None, seeds, w, tracks=tracks),
+                                                  repeats)
         out[str(b)] = dict(batch=b, first_call_s=first, steady_s=steady, windows_per_s=b / steady)
         values = res.values_g[0].tolist()
     return dict(devices=len(jax.devices()), timings=out, values_g=values)
@@ -65,8 +57,6 @@ def dask_child(n_workers, batches, repeats, case_name):
     import os
 
     os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=1 --xla_cpu_multi_thread_eigen=false"
-    import time
-
     import numpy as np
 
     import jaxsled
@@ -86,15 +76,7 @@ def dask_child(n_workers, batches, repeats, case_name):
                 got = dict(ex.map_unordered(chunks))
                 return np.concatenate([got[i] for i in range(len(chunks))], axis=1)
 
-            t = time.perf_counter()
-            vals = run()
-            first = time.perf_counter() - t
-            times = []
-            for _ in range(repeats):
-                t = time.perf_counter()
-                run()
-                times.append(time.perf_counter() - t)
-            steady = float(np.median(times))
+            vals, first, steady, _ = _first_and_median(run, repeats)
             out[str(b)] = dict(batch=b, first_call_s=first, steady_s=steady, windows_per_s=b / steady,
                                chunks=len(chunks))
             values = vals[0].tolist()

@@ -6,7 +6,8 @@ chunk gives the same bits wherever and however often it runs, on any number of d
 platform: tests/test_montecarlo.py, tests/test_executor.py), so Dask may rerun the chunk of a lost
 worker elsewhere. It turns on float64 before JAX builds anything, and refuses to run on another
 platform, which its key names (across platforms nothing says the bits agree). The chunk carries
-NumPy copies of the case's arrays, so unpickling it on a worker builds no JAX array.
+NumPy copies of the case's arrays (its whole-run rail, which no window reads, left out), so
+unpickling it on a worker builds no JAX array.
 
 An executor maps chunks to their values, (D, S_chunk) arrays [g], yielded as they finish:
 `InProcess()` evaluates them here one after the other; `DaskExecutor("local:N")` starts a
@@ -55,7 +56,9 @@ def make_chunks(case, designs, seeds, window, scheme, chunk_tracks, platform):
         raise ValueError("make_chunks: scheme is None; expected a solve.Scheme (it is part of each chunk's key)")
     designs, _ = montecarlo.check_designs(case, designs)
     seeds = track.check_seeds(seeds)
-    case = host_copy(case)
+    # a window runs on rail segments of its own seeds (montecarlo.window_start), never on the case's
+    # whole-run rail: the chunk carries a one-sample stand-in (11.6 MB less per map for dang2022)
+    case = host_copy(eqx.tree_at(lambda c: c.track, case, track.flat_profile(0.05)))
     return [Chunk(case, designs, seeds[i:i + chunk_tracks], window, scheme, platform)
             for i in range(0, seeds.size, chunk_tracks)]
 
@@ -189,17 +192,19 @@ class DaskExecutor(AbstractExecutor):
         return self.client.run(os.getpid)
 
     def map_unordered(self, chunks):
-        import dask
         from dask.distributed import as_completed
 
-        # the case (about 11 MB for dang2022: its whole-run rail and tables) goes once per map: no warning
-        with dask.config.set({"distributed.admin.large-graph-warning-threshold": "64MiB"}):
-            cases, futures = self._submit(chunks)
+        cases, futures = self._submit(chunks)
+        done = 0
         try:
             for fut in as_completed(futures):
                 yield futures[fut], np.asarray(fut.result())
+                done += 1
         finally:
-            self.client.cancel(list(futures) + list(cases.values()))
+            # cancel only what an interrupted map leaves running: cancelling finished tasks races with a
+            # next map of the same chunks (the same keys), whose futures then come back cancelled
+            if done < len(futures):
+                self.client.cancel(list(futures) + list(cases.values()))
 
     def _submit(self, chunks):
         """({case digest: future of the case}, {future of a chunk's values: its index})."""

@@ -118,7 +118,7 @@ def main(argv=None):
             f"{window.vx_m_s} m/s, {len(chunks)} chunks on {ex!r}"
             + (f" ({len(chunk_store)} stored chunks in {chunk_store.folder})" if a.resume else ""))
         values = store.run_chunks(ex, chunk_store, chunks, progress=not a.quiet, label="sweep")
-    sweep = montecarlo.MCResult(values, *stats.mean_and_se(values, axis=1), seeds, np.zeros(seeds.size, dtype=int))
+    sweep = montecarlo.MCResult.of(values, seeds)
     sweep_wall = time.perf_counter() - t
     for g, m, s in zip(gaps_mm, sweep.mean_g, sweep.se_g):
         log(f"[optimise_gap]   gap {g:.2f} mm: {m:.2f} +- {s:.2f} g")

@@ -193,6 +193,12 @@ class MCResult(eqx.Module):
     seeds: np.ndarray  # (S,)
     spectrum_index: np.ndarray  # (S,)
 
+    @classmethod
+    def of(cls, values_g, seeds):
+        """The result of per-sample values (D, S) [g] on one spectrum's seeds (S,): their mean and SE."""
+        values_g, seeds = np.asarray(values_g), np.asarray(seeds)
+        return cls(values_g, *mean_and_se(values_g, axis=1), seeds, np.zeros(seeds.size, dtype=int))
+
     def by_spectrum(self):
         """Mean and standard error [g] per design and spectrum, each of shape (D, number of spectra)."""
         n = int(self.spectrum_index.max()) + 1
@@ -240,9 +246,9 @@ def evaluate(case, designs=None, seeds=range(32), window=Window(), scheme=None, 
         raise solve.SimulationError(f"montecarlo.evaluate: window failed at design {bad[0]}, seed {seeds[bad[1]]}, "
                                     f"spectrum {spectrum_index[bad[1]]} (solver code {codes[tuple(bad)]}, "
                                     f"value {values[tuple(bad)]})")
-    res = MCResult(values, *mean_and_se(values, axis=1), seeds, spectrum_index)
     if n_spectra == 1:
-        return res
+        return MCResult.of(values, seeds)
+    res = MCResult(values, *mean_and_se(values, axis=1), seeds, spectrum_index)
     m_k, se_k = res.by_spectrum()  # stratified: equal weight per spectrum, a fixed number of seeds in each
     return MCResult(values, m_k.mean(axis=1), np.sqrt(np.sum(se_k**2, axis=1)) / n_spectra, seeds, spectrum_index)
 

@@ -147,14 +147,17 @@ def implicit(solver=None, rtol=1e-6, atol=1e-9, dtmax_s=2e-5):
                   dtmax_s=dtmax_s)
 
 
-def time_scales_s(case, t_s=9.1781, vx_m_s=1700.0, impact_speed_m_s=1.0):
-    """The case's shortest time scales [s] at time t_s of the run and speed vx_m_s [m/s]: the front
+def time_scales_s(case, t_s=None, vx_m_s=1700.0, impact_speed_m_s=1.0):
+    """The case's shortest time scales [s] at time t_s of the run (default: the Mach-5 window's start,
+    `montecarlo.Window().t_s`) and speed vx_m_s [m/s]: the front
     slipper's contact (an undamped impact at impact_speed_m_s of the mass that hits the rail: the shoe
     on a compliant mount, else the sled's effective mass at the slipper, 1 / (1/M + xi^2/I)), the
     mount's period 2 pi sqrt(m / k) (None for rigid slippers), and the passage of the rail's shortest
     wave, lambda_min / vx. A fixed step should resolve the shortest with several steps."""
     from .contact import impact_duration_s
+    from .montecarlo import Window
 
+    t_s = Window().t_s if t_s is None else t_s
     sl = case.slippers
     K, e, xi = (float(np.asarray(a)[0]) for a in (sl.stiffness, sl.exponent, sl.xi_m))
     if case.mount is not None:

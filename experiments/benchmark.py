@@ -9,7 +9,9 @@ ensemble-mean RMS front a_y over --accuracy-seeds seeds with its standard error,
 dt = 1e-6 s on the same seeds; the wear surrogate's cost per speed point and for h(s) of a whole
 run, and the two-pass workflow against one forward run; the Monte-Carlo evaluator
 (montecarlo.evaluate, 9 gaps x 32 tracks). Timings are medians of --repeats calls after a compile
-call. Runs whose projected cost exceeds --budget-s are skipped and recorded as such.
+call. Runs whose projected cost exceeds --budget-s are skipped and recorded as such. Where the
+platform can pin a process (Linux), the default scheme's whole run is also timed in a fresh process
+pinned to one core (`full_run_pinned`: how the whole-run jobs run from the command line).
 
     python -m experiments.benchmark [--case NAME|DIR] [--out DIR] [--schemes rk4 symplectic_euler ...]
 """
@@ -22,7 +24,7 @@ import time
 
 from experiments import _cli
 
-SCHEMES = ("rk4", "symplectic_euler", "symplectic_euler_derived", "tsit5", "kvaerno3", "kvaerno5")
+SCHEMES = ("rk4", "symplectic_euler", "symplectic_euler_5us", "tsit5", "kvaerno3", "kvaerno5")
 BATCHES = (1, 32, 128)
 ACCURACY_SEEDS = 32  # default; --accuracy-seeds takes one of BATCHES
 
@@ -34,8 +36,8 @@ def make_scheme(name, case):
 
     return {
         "rk4": lambda: solve.rk4(1e-5),
-        "symplectic_euler": lambda: solve.symplectic_euler(5e-6),
-        "symplectic_euler_derived": lambda: solve.symplectic_euler(solve.derived_step_s(case)),
+        "symplectic_euler": lambda: solve.default_scheme(case),  # the default: the case's derived step
+        "symplectic_euler_5us": lambda: solve.symplectic_euler(5e-6),  # the default before 0.2
         "tsit5": lambda: solve.adaptive(diffrax.Tsit5(), rtol=1e-6, atol=1e-9, dtmax_s=2e-5),
         "kvaerno3": lambda: solve.implicit(diffrax.Kvaerno3(), rtol=1e-6, atol=1e-9, dtmax_s=2e-5),
         "kvaerno5": lambda: solve.implicit(diffrax.Kvaerno5(), rtol=1e-6, atol=1e-9, dtmax_s=2e-5),
@@ -101,6 +103,28 @@ def full_run(case, scheme, repeats):
                 runtime=runtime.describe())
 
 
+def full_run_pinned(case_name, repeats):
+    """`full_run` of the default scheme in a fresh process pinned to one core (None where it cannot pin)."""
+    import json
+    import subprocess
+    import sys
+
+    from jaxsled import runtime
+
+    if not runtime.can_pin():
+        return None
+    code = ("import json, sys\nfrom jaxsled import runtime\nruntime.pin(1)\nimport jaxsled\n"
+            "from jaxsled import solve\nfrom experiments.benchmark import full_run\njaxsled.enable_float64()\n"
+            "case = jaxsled.load_case(sys.argv[1])\n"
+            "print('RESULT ' + json.dumps(full_run(case, solve.default_scheme(case), int(sys.argv[2]))))\n")
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}  # as the whole-run jobs start: XLA's defaults
+    proc = subprocess.run([sys.executable, "-c", code, str(case_name), str(repeats)], capture_output=True, text=True,
+                          env=env)
+    if proc.returncode != 0:
+        raise RuntimeError(f"benchmark: the pinned whole-run process failed:\n{proc.stderr[-3000:]}")
+    return json.loads([x for x in proc.stdout.splitlines() if x.startswith("RESULT ")][-1][7:])
+
+
 def windows(case, scheme, batch, repeats=1):
     """Mach-5 windows of `batch` track seeds in one montecarlo.evaluate call, split over the local devices."""
     import jax
@@ -113,8 +137,11 @@ def windows(case, scheme, batch, repeats=1):
     tracks = mc.window_tracks(case, w, seeds)
     run = lambda: mc.evaluate(case, None, seeds, w, scheme, tracks).values_g[0]  # noqa: E731
     rms, first, steady, _ = _first_and_median(run, repeats)
-    return dict(batch=batch, devices=len(jax.devices()), compile_plus_first_s=first, steady_s=steady,
-                windows_per_s=batch / steady), rms
+    n_dev = len(jax.devices())
+    # the cost of one step of one window on one device (core) in the batch: fixed-step schemes only
+    per_step = None if scheme.fixed_dt_s is None else steady * n_dev / (batch * w.duration_s / scheme.fixed_dt_s) * 1e6
+    return dict(batch=batch, devices=n_dev, compile_plus_first_s=first, steady_s=steady,
+                windows_per_s=batch / steady, us_per_step_per_device=per_step), rms
 
 
 def grid(case, scheme, designs, tracks, repeats):
@@ -210,6 +237,11 @@ def main(argv=None):
             log(f"[benchmark]   {entry['full_run']['wall_s']:.2f} s, {entry['full_run']['us_per_step']:.2f} us/step")
         record["schemes"][name] = entry
         records.write_json(a.out / "benchmark.json", record, prov)
+    log("[benchmark] the default scheme's whole run in a process pinned to one core")
+    record["full_run_pinned"] = full_run_pinned(a.case_folder, a.repeats)
+    if record["full_run_pinned"] is not None:
+        log(f"[benchmark]   {record['full_run_pinned']['wall_s']:.2f} s, "
+            f"{record['full_run_pinned']['us_per_step']:.2f} us/step")
     log("[benchmark] Monte-Carlo evaluator: 9 gaps x 32 tracks (designs x tracks in one vmap, split over the devices)")
     record["montecarlo"] = grid(case, make_scheme("symplectic_euler", case), 9, 32, a.repeats)
     log(f"[benchmark]   {record['montecarlo']['windows_per_s']:.1f} windows/s")

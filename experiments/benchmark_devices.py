@@ -69,7 +69,7 @@ def dask_child(n_workers, batches, repeats, case_name):
     with executor.DaskExecutor(f"local:{n_workers}") as ex:
         platform = ex.platform()
         for b in batches:
-            chunks = executor.make_chunks(case, None, np.arange(1000, 1000 + b), w, solve.DEFAULT_SCHEME(),
+            chunks = executor.make_chunks(case, None, np.arange(1000, 1000 + b), w, montecarlo.default_scheme(case),
                                           -(-b // n_workers), platform)
 
             def run():

@@ -112,7 +112,7 @@ def main(argv=None):
     # 1. sweep: every gap on the same tracks, in stored chunks of seeds
     t = time.perf_counter()
     with executor.open_executor(a.cluster) as ex:
-        chunks = executor.make_chunks(case, {"gap_m": gaps_mm * 1e-3}, seeds, window, solve.DEFAULT_SCHEME(),
+        chunks = executor.make_chunks(case, {"gap_m": gaps_mm * 1e-3}, seeds, window, montecarlo.default_scheme(case),
                                       a.chunk_tracks, ex.platform())
         log(f"[optimise_gap] sweep: {n_gaps} gaps x {n_tracks} tracks, window {window.duration_s} s at "
             f"{window.vx_m_s} m/s, {len(chunks)} chunks on {ex!r}"

@@ -26,6 +26,7 @@ estimator and projects onto the box.
 from __future__ import annotations
 
 import abc
+import itertools
 import time
 
 import equinox as eqx
@@ -137,6 +138,12 @@ class Space(eqx.Module):
         """SI design points for montecarlo.evaluate from unit points u (D, k)."""
         return {k: np.asarray(v) for k, v in self.fields(self.to_si(np.atleast_2d(u))).items()}
 
+    def default_scheme(self, case):
+        """`montecarlo.default_scheme` over the box's corners: one step, that of the stiffest corner, for
+        every point an optimisation or an estimator visits (a gap alone changes no time scale)."""
+        corners = np.array(list(itertools.product((0.0, 1.0), repeat=len(self.names))))
+        return montecarlo.default_scheme(case, self.designs(corners))
+
     def start(self, case, **si):
         """Unit point of the case's own values, with common overrides by field name (e.g. gap_m=2.8e-3)."""
         x = []
@@ -165,6 +172,7 @@ def fd_gradient(case, space, u, seeds, h=0.2, window=Window(), scheme=None, trac
     per-track difference has a spread that does not shrink with h and the SE falls as 1/h; the mean
     curve is smooth on the scale of 0.4 mm (docs/results.md, gap design), so the bias stays small."""
     t = time.perf_counter()
+    scheme = space.default_scheme(case) if scheme is None else scheme
     u = np.asarray(u, dtype=float)
     k = u.size
     pts = np.concatenate([u + h * np.eye(k), u - h * np.eye(k)])
@@ -187,6 +195,7 @@ def smoothed_gradient(case, space, u, seeds, sigma=0.2, directions=4, key=0, win
     is exact for a linear objective whatever the draw, and the antithetic pairs cancel the even
     terms. Standard error over tracks (directions are shared, so it is conditional on the draw)."""
     t = time.perf_counter()
+    scheme = space.default_scheme(case) if scheme is None else scheme
     u = np.asarray(u, dtype=float)
     if directions < u.size:
         raise ValueError(f"smoothed_gradient: {directions} directions for {u.size} variables; expected at least {u.size}")
@@ -249,7 +258,7 @@ def _pathwise_jit(case, space, u, window, tracks, scheme, horizon_s):
 def pathwise_gradient(case, space, u, seeds, window=Window(), scheme=None, tracks=None, horizon_s=None):
     """jax.grad of each track's window RMS, averaged over tracks (horizon_s: truncated back-propagation)."""
     t = time.perf_counter()
-    scheme = solve.DEFAULT_SCHEME() if scheme is None else scheme
+    scheme = space.default_scheme(case) if scheme is None else scheme
     tracks = montecarlo.window_tracks(case, window, np.atleast_1d(seeds)) if tracks is None else tracks
     (vals, codes), g = _pathwise_jit(case, space, jnp.asarray(u, dtype=jnp.float64), window, tracks, scheme,
                                      horizon_s)

@@ -272,9 +272,11 @@ def evaluate_points(case, parameters, points, evaluation, speed_wins, scheme=Non
 
     Configs are the evaluation's gaps in the Mach-5 window, then its speed windows at the reference
     gap. The points are split over the local devices, each running the one-device program on its
-    share (`sharding.per_device`)."""
-    scheme = solve.DEFAULT_SCHEME() if scheme is None else scheme
+    share (`sharding.per_device`). The default scheme follows the stiffest of the points
+    (`solve.default_scheme`); a search passes one for its whole box (`box_scheme`)."""
     pts = np.atleast_2d(np.asarray(points, dtype=np.float64))
+    if scheme is None:
+        scheme = solve.default_scheme(case, *(identified_case(case, parameters, x) for x in pts))
     w5 = evaluation.window
     gaps = np.r_[np.asarray(evaluation.gaps_m), np.full(len(speed_wins), evaluation.reference_gap_m)]
     wins = _stack([w5] * len(evaluation.gaps_m) + list(speed_wins))
@@ -364,6 +366,7 @@ def search(case, parameters, targets, evaluation, budget, checkpoint, x0=None, s
     import cmaes
 
     k = len(parameters)
+    scheme = box_scheme(case, parameters) if scheme is None else scheme
     checkpoint = Path(checkpoint)
     if resume and checkpoint.is_file():
         state = pickle.loads(checkpoint.read_bytes())
@@ -392,6 +395,18 @@ def search(case, parameters, targets, evaluation, budget, checkpoint, x0=None, s
         log(f"[identify] generation {gen}: {len(sols)} points in {time.perf_counter() - t:.1f} s; "
             f"best this generation {min(s[1] for s in sols):.3g}, overall {best['loss']:.3g}")
     return record
+
+
+def box_scheme(case, parameters):
+    """`solve.default_scheme` for a search over the parameters' box: its step follows the stiffest of the
+    start, each parameter at either bound (the others at the start) and the box's two extreme corners, so
+    that every point of the search runs at one step."""
+    x0 = np.asarray(start_values(case, parameters))
+    xs = [to_values(parameters, np.zeros(len(parameters)))[0], to_values(parameters, np.ones(len(parameters)))[0]]
+    for i, p in enumerate(parameters):
+        for bound in (p.lower, p.upper):
+            xs.append(np.where(np.arange(len(parameters)) == i, bound, x0))
+    return solve.default_scheme(case, *(identified_case(case, parameters, x) for x in xs))
 
 
 def to_values(parameters, us):
@@ -532,10 +547,10 @@ def run_speed_windows(case, evaluation):
     return speed_windows(evaluation, np.asarray(run.ts), np.asarray(run.ys)[:, 1])
 
 
-def assess_points(case, parameters, points, targets, evaluation, speed_wins):
+def assess_points(case, parameters, points, targets, evaluation, speed_wins, scheme=None):
     """Statistics, loss and residuals of named parameter points {name: x} (one batched evaluation)."""
     raw = evaluate_points(case, parameters, np.array(list(points.values())).reshape(len(points), len(parameters)),
-                          evaluation, speed_wins)
+                          evaluation, speed_wins, scheme)
     return [dict(point=name, **_row(s, targets, evaluation.tracks))
             for name, s in zip(points, statistics(raw, evaluation, speed_wins))]
 
@@ -588,16 +603,18 @@ def job(case, parameters, targets, evaluation, budget, checkpoint, validation_tr
     start_case = prepare_case(case, parameters)
     x0 = start_values(start_case, parameters)
     wins = run_speed_windows(case, evaluation)
+    scheme = box_scheme(start_case, parameters)
     log(f"[identify] {len(parameters)} unknowns, {len(targets)} targets, {evaluation.tracks} search tracks from seed "
-        f"{evaluation.first_seed}, {len(evaluation.gaps_m)} gaps + {len(wins)} speed windows; budget {budget} points")
+        f"{evaluation.first_seed}, {len(evaluation.gaps_m)} gaps + {len(wins)} speed windows; budget {budget} points; {scheme.name}")
     record = search(start_case, parameters, targets, evaluation, budget, checkpoint, x0=x0, sigma0=sigma0,
-                    popsize=popsize, seed=seed, speed_wins=wins, resume=resume, log=log)
+                    popsize=popsize, seed=seed, speed_wins=wins, scheme=scheme, resume=resume, log=log)
     search_s = time.perf_counter() - t0
     best = best_point(record)
     val = validation_evaluation(evaluation, validation_tracks, validation_first_seed, validation_gaps_mm)
     log(f"[identify] validating the best point (loss {best['loss']:.3g}) and the start on {validation_tracks} fresh "
         f"tracks from seed {validation_first_seed}")
-    validation = assess_points(start_case, parameters, {"best": best["x"], "start": x0}, targets, val, wins)
+    validation = assess_points(start_case, parameters, {"best": best["x"], "start": x0}, targets, val, wins,
+                              scheme)
     generations = sorted({r["generation"] for r in record})
     by_gen = [dict(generation=g, best_loss=min(r["loss"] for r in record if r["generation"] == g),
                    median_loss=float(np.median([r["loss"] for r in record if r["generation"] == g])))
@@ -610,7 +627,7 @@ def job(case, parameters, targets, evaluation, budget, checkpoint, validation_tr
                         diagnostic_tracks=evaluation.diagnostic_tracks),
         validation_evaluation=dict(tracks=val.tracks, first_seed=val.first_seed, gaps_mm=list(validation_gaps_mm),
                                    diagnostic_tracks=val.diagnostic_tracks),
-        start=dict(x=x0), best=best, validation=validation, generations=by_gen, tradeoff=tradeoff(record, targets),
+        scheme=scheme.name, start=dict(x=x0), best=best, validation=validation, generations=by_gen, tradeoff=tradeoff(record, targets),
         points=record,
         evaluations=len(record), search_wall_s=search_s, wall_s=time.perf_counter() - t0,
         s_per_generation=search_s / max(len(generations), 1))

@@ -206,6 +206,17 @@ class MCResult(eqx.Module):
         return np.stack([m for m, _ in stats], axis=1), np.stack([e for _, e in stats], axis=1)
 
 
+def default_scheme(case, designs=None, spectra=None):
+    """`solve.default_scheme` for a call over validated designs {field: (D,) or (D, n)} and spectra:
+    the step follows the stiffest design and the shortest waves (a gap alone changes no time scale)."""
+    variants = [eqx.tree_at(lambda c: c.spectrum, case, sp, is_leaf=lambda x: x is None) for sp in spectra or ()]
+    timed = {k: v for k, v in (designs or {}).items() if k != "gap_m"}
+    if timed:
+        rows = next(iter(timed.values())).shape[0]
+        variants += [apply_design(case, {k: v[i] for k, v in timed.items()}) for i in range(rows)]
+    return solve.default_scheme(case, *variants)
+
+
 def evaluate(case, designs=None, seeds=range(32), window=Window(), scheme=None, tracks=None, spectra=None,
              devices=None):
     """RMS front a_y [g] of `window` for every design point x every track seed, with common random numbers.
@@ -226,7 +237,7 @@ def evaluate(case, designs=None, seeds=range(32), window=Window(), scheme=None, 
     tracks = window_tracks(case, window, seeds, spectra=spectra) if tracks is None else tracks
     spectrum_index = np.repeat(np.arange(n_spectra), seeds.size)
     seeds = np.tile(seeds, n_spectra)
-    scheme = solve.DEFAULT_SCHEME() if scheme is None else scheme
+    scheme = default_scheme(case, designs, spectra) if scheme is None else scheme
     n = solve.bucket_steps(scheme.max_steps(window.duration_s))
     batched = {k: jnp.asarray(v) for k, v in designs.items()}
     designs = batched if designs else {"gap_m": jnp.asarray(case.slippers.gap_m)[None]}

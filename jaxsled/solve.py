@@ -1,8 +1,9 @@
 """One simulation entry point, `simulate`, over diffrax; its behaviour is set by a `Scheme` and a `Save`.
 
 Schemes (solver + step control) offered:
-- `symplectic_euler(dt_s)` (the default, dt = 5e-6 s): semi-implicit Euler on the flat state,
-  written as a diffrax solver class (`SymplecticEuler`);
+- `symplectic_euler(dt_s)`: semi-implicit Euler on the flat state, written as a diffrax solver
+  class (`SymplecticEuler`); the default (`default_scheme(case)`) runs it at the step derived from
+  the case's time scales (`derived_step_s`: 1.9e-5 s on the built-in cases);
 - `rk4(dt_s)`: classical RK4 at a fixed step, a diffrax solver class (`RK4`);
 - `adaptive(solver, rtol, atol, dtmax_s)`: any diffrax solver (Tsit5, Dopri5, ...) with a PID
   controller and a step cap (uncapped controllers step over impacts);
@@ -126,8 +127,8 @@ def rk4(dt_s=1e-5):
     return Scheme(RK4(), diffrax.ConstantStepSize(), dt_s, f"rk4(dt={dt_s:g})", fixed_dt_s=dt_s)
 
 
-def symplectic_euler(dt_s=5e-6):
-    """Fixed-step semi-implicit Euler at dt_s [s]."""
+def symplectic_euler(dt_s):
+    """Fixed-step semi-implicit Euler at dt_s [s] (`default_scheme(case)` picks dt_s from the case)."""
     return Scheme(SymplecticEuler(), diffrax.ConstantStepSize(), dt_s, f"symplectic_euler(dt={dt_s:g})", fixed_dt_s=dt_s)
 
 
@@ -184,9 +185,13 @@ def derived_step_s(case, steps_per_scale=12, **scales_kw):
     return float(f"{math.floor(dt / 10.0**exponent)}e{exponent}")
 
 
-# The default is the cheapest scheme that met the accuracy target in `experiments.benchmark`
-# (ensemble-mean RMS within 3 % and 2 standard errors of RK4 at dt = 1e-6 s); see docs/results.md.
-DEFAULT_SCHEME = symplectic_euler
+def default_scheme(case, *variants):
+    """The package's default scheme: symplectic Euler at the smallest `derived_step_s` of the case and
+    of any variants of it a call evaluates (designs or parameter points that change the contact or the
+    mount), so that the step follows the stiffest of them. Symplectic Euler at the derived step met the
+    accuracy target of `experiments.benchmark` (ensemble-mean Mach-5 RMS within 3 % and 2 standard
+    errors of RK4 at dt = 1e-6 s, 1024 seeds) at 3.4x the windows/s of 5e-6 s; docs/results.md."""
+    return symplectic_euler(min(derived_step_s(c) for c in (case, *variants)))
 
 
 class Solution(eqx.Module):
@@ -293,12 +298,12 @@ def simulate(case, t0_s=0.0, t1_s=None, y0=None, scheme=None, save=None, adjoint
              max_steps=None):
     """Integrate `case` from t0_s to t1_s [s] (default: t_end_s) and return a checked Solution.
 
-    y0 defaults to rest at x = 0 on the rail; scheme defaults to `symplectic_euler()` (dt = 5e-6 s);
+    y0 defaults to rest at x = 0 on the rail; scheme defaults to `default_scheme(case)`;
     save to `SaveSteps()`;
     progress=True shows a progress bar on stderr (`progress_meter`); max_steps defaults to
     the scheme's bound for the span (`Scheme.max_steps`).
     """
-    scheme = DEFAULT_SCHEME() if scheme is None else scheme
+    scheme = default_scheme(case) if scheme is None else scheme
     save = SaveSteps() if save is None else save
     t1_s = case.t_end_s if t1_s is None else t1_s
     if not (math.isfinite(t0_s) and math.isfinite(t1_s) and t1_s > t0_s):

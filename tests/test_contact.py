@@ -152,3 +152,24 @@ def test_derived_step_follows_the_case(paper_case):
     assert t_c < base["rail_wave_s"] and 0.9 * t_c / 12 <= solve.derived_step_s(stiff) <= t_c / 12
     with pytest.raises(ValueError, match="steps_per_scale = 0"):
         solve.derived_step_s(paper_case, 0)
+
+
+def test_default_scheme_follows_the_stiffest_variant(paper_case):
+    import numpy as np
+
+    from jaxsled import design, identify, montecarlo, params
+
+    dt = solve.derived_step_s(paper_case)
+    assert solve.default_scheme(paper_case).fixed_dt_s == dt
+    # a gap changes no time scale; a design 100 times stiffer than the case sets the step of the whole call
+    assert montecarlo.default_scheme(paper_case, {"gap_m": np.array([1e-3, 3e-3])}).fixed_dt_s == dt
+    k = float(np.asarray(paper_case.slippers.stiffness)[0])
+    stiff = montecarlo.apply_design(paper_case, {"stiffness": k * 100})
+    got = montecarlo.default_scheme(paper_case, {"stiffness": np.array([k, k * 100])}).fixed_dt_s
+    assert got == solve.derived_step_s(stiff) < dt
+    # an optimisation's box: one step, its stiffest corner's, wherever the iterate is
+    space = design.Space.build(("gap_m", "stiffness"), bounds={"stiffness": (k, k * 100)}, case=paper_case)
+    assert space.default_scheme(paper_case).fixed_dt_s == got
+    # a search's box: the parameter at its upper bound sets the step
+    par = [params.Parameter("slippers.stiffness", 0.5, 100.0, log=True, relative=True)]
+    assert identify.box_scheme(paper_case, par).fixed_dt_s == got

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from jaxsled import design, montecarlo
+from jaxsled import design, montecarlo, solve
 
 SHORT = montecarlo.Window(duration_s=0.006, settle_s=0.002)  # short: the pathwise gradient is defined
 
@@ -46,11 +46,15 @@ def test_smoothed_estimator_agrees_with_pathwise_on_a_smooth_case(paper_case):
 def test_truncated_equals_pathwise_when_horizon_covers_window(release_case):
     sp = design.Space.build(("damping",))
     u = sp.to_unit([2e4])
-    full = design.pathwise_gradient(release_case, sp, u, [11], window=SHORT)
-    trunc = design.truncated_gradient(release_case, sp, u, [11], horizon_s=0.004, window=SHORT)
+    # a fine step (the end of settling on its grid): the restart's departure from the unbroken solve
+    # grows with the step (relative 1.1e-4, 5.4e-4, 3.4e-3 at 5e-6, 1e-5, 2e-5 s on this window) and
+    # chaos amplifies it, which would hide what this test checks: the truncation itself
+    scheme = solve.symplectic_euler(5e-6)
+    full = design.pathwise_gradient(release_case, sp, u, [11], window=SHORT, scheme=scheme)
+    trunc = design.truncated_gradient(release_case, sp, u, [11], horizon_s=0.004, window=SHORT, scheme=scheme)
     # one segment spans the scored window; only the settling part's sensitivity is cut. The solve
-    # restarts at the end of settling (its step times, hence rounding, differ from one
-    # unbroken solve and chaos amplifies that), so the values agree to about 1e-4, not to 1e-12
+    # restarts at the end of settling (its step times are rounded differently from one unbroken
+    # solve's and chaos amplifies that), so the values agree to about 1e-4, not to 1e-12
     assert np.sign(trunc.grad) == np.sign(full.grad)
     assert trunc.objective_g == pytest.approx(full.objective_g, rel=1e-3)
 

@@ -27,7 +27,7 @@ def case():
 
 
 def chunks_of(case, size=2, seeds=SEEDS, window=W, scheme=None, platform=None):
-    return executor.make_chunks(case, GAPS, seeds, window, solve.DEFAULT_SCHEME() if scheme is None else scheme,
+    return executor.make_chunks(case, GAPS, seeds, window, montecarlo.default_scheme(case) if scheme is None else scheme,
                                 size, executor.local_platform() if platform is None else platform)
 
 
@@ -60,7 +60,7 @@ def test_chunked_sweep_on_two_host_devices_matches_one_device(in_process, tmp_pa
             f"gaps, seeds = {{'gap_m': np.array({GAPS['gap_m'].tolist()})}}, np.array({SEEDS.tolist()})\n"
             f"w = montecarlo.Window(duration_s={W.duration_s}, settle_s={W.settle_s})\n"
             "for size in (1, 2):\n"
-            "    chunks = executor.make_chunks(case, gaps, seeds, w, solve.DEFAULT_SCHEME(), size, 'cpu')\n"
+            "    chunks = executor.make_chunks(case, gaps, seeds, w, montecarlo.default_scheme(case), size, 'cpu')\n"
             "    st = store.ResultStore(os.path.join(sys.argv[1], f'store{size}'))\n"
             "    v = store.run_chunks(executor.InProcess(), st, chunks, progress=False, label='sweep')\n"
             "    np.save(os.path.join(sys.argv[1], f'chunks{size}.npy'), v)\n"

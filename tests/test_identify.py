@@ -209,8 +209,11 @@ def test_tradeoff_groups_and_front():
 # --------------------------------------------------------------------------- the search
 
 TWIN_WINDOW = montecarlo.Window(duration_s=0.03, settle_s=0.005)
+# diagnostics (max pitch, pressure) on all 6 tracks: on 2 the chaotic windows make the loss over K rough
+# (neighbours of the truth at 20-600 with 2 % tolerances); on 6, searches with seeds 1-4 (measured)
+# all end below 2, with K within 0.03-0.07 of its unit range and the pitch moment within 0.13-0.30
 TWIN_EVAL = identify.Evaluation(gaps_m=(1.0e-3, 1.9e-3, 2.9e-3), speeds_m_s=(), tracks=6, first_seed=500,
-                                diagnostic_tracks=2, window=TWIN_WINDOW)
+                                diagnostic_tracks=6, window=TWIN_WINDOW)
 TWIN_PARAMS = [params.Parameter("loads.aero_table.ys[:, 2]", 0.3, 10.0, log=True, relative=True),
                params.Parameter("slippers.stiffness", 5e9, 5e11, log=True)]
 
@@ -219,7 +222,9 @@ TWIN_PARAMS = [params.Parameter("loads.aero_table.ys[:, 2]", 0.3, 10.0, log=True
 def twin(release_case):
     case = identify.prepare_case(release_case, TWIN_PARAMS)
     truth = [3.0, 8e10]
-    raw = identify.evaluate_points(case, TWIN_PARAMS, np.array([truth]), TWIN_EVAL, [])
+    # the twin's statistics at the step the search takes over its box (that of its stiffest corner)
+    raw = identify.evaluate_points(case, TWIN_PARAMS, np.array([truth]), TWIN_EVAL, [],
+                                   identify.box_scheme(case, TWIN_PARAMS))
     stats = identify.statistics(raw, TWIN_EVAL, [])[0]["stats"]
     targets = [identify.Target("max_pitch_deg", value=stats["max_pitch_deg"][0], tolerance=0.02 * stats["max_pitch_deg"][0]),
                identify.Target("pressure_rms_mach5_MPa", value=stats["pressure_rms_mach5_MPa"][0],
@@ -240,7 +245,8 @@ def test_synthetic_twin_is_recovered(twin, tmp_path):
     assert abs(u_best[1] - u_true[1]) < 0.1
     assert abs(u_best[0] - u_true[0]) < 0.3
     start = identify.loss(identify.statistics(identify.evaluate_points(
-        case, TWIN_PARAMS, np.array([[1.0, 2e10]]), TWIN_EVAL, []), TWIN_EVAL, [])[0], targets, 6)[0]
+        case, TWIN_PARAMS, np.array([[1.0, 2e10]]), TWIN_EVAL, [], identify.box_scheme(case, TWIN_PARAMS)),
+        TWIN_EVAL, [])[0], targets, 6)[0]
     assert start > 20 * best["loss"] + 10
 
 

@@ -14,6 +14,7 @@ import tempfile
 from pathlib import Path
 
 SCHEMES = ("symplectic_euler", "rk4")
+_FROM_COMMAND_LINE = False  # set by a job's command-line entry point (`command_line`), never on import
 
 
 def parser(doc, out_default, case=True, seed=None, tracks=None, scheme=False, quick=True, quiet=True):
@@ -41,6 +42,8 @@ def check(p, a):
         p.error(f"--seed {a.seed}: expected an integer seed in 0..2**32-1")
     if getattr(a, "tracks", None) is not None and a.tracks < 2:
         p.error(f"--tracks {a.tracks}: expected at least 2")
+    if getattr(a, "seed", None) is not None and getattr(a, "tracks", None) is not None and a.seed + a.tracks > 2**32:
+        p.error(f"--seed {a.seed} with --tracks {a.tracks}: the seeds would run past 2**32-1; expected a smaller --seed")
     if getattr(a, "case", None) is not None:
         from jaxsled.case import case_folder
 
@@ -58,13 +61,24 @@ def check(p, a):
     return a
 
 
+def sized(p, a, name, quick_value):
+    """The value of a size flag (--tracks, --gaps) that --quick sets: --quick's value, the flag's, or its
+    default (flags declared with default=None and the default in p.sized_defaults); both given is an error."""
+    given = getattr(a, name)
+    if given is not None and getattr(a, "quick", False):
+        p.error(f"--quick runs {quick_value} {name}; --{name} {given} contradicts it (drop one of them)")
+    return quick_value if getattr(a, "quick", False) else (p.sized_defaults[name] if given is None else given)
+
+
 def start(a=None, devices="cores"):
-    """Set the runtime of a command-line job before JAX starts: one XLA host device per allowed core
-    (devices="cores"), single-threaded XLA operations on each, and float64. Returns the device count."""
+    """Set the runtime of a job before JAX starts: float64 and, from the command line only (a job's
+    `command_line` entry point), one XLA host device per allowed core (devices="cores") with
+    single-threaded XLA operations on each; main() called from Python changes no XLA flag. Returns
+    the device count."""
     from jaxsled import runtime
 
     n = 1
-    if devices == "cores" and not runtime.backend_started():
+    if devices == "cores" and _FROM_COMMAND_LINE and not runtime.backend_started():
         n = runtime.cores_allowed()
         runtime.host_devices(n)
         flags = os.environ.get("XLA_FLAGS", "")
@@ -79,27 +93,35 @@ def log_fn(a):
     return (lambda *args, **kw: None) if getattr(a, "quiet", False) else (lambda *args, **kw: print(*args, flush=True))
 
 
-def single_stream(main):
-    """The command-line entry point of a job made of single integration streams (whole runs): pin the
-    process to one core before JAX starts, then run main(argv). XLA's CPU runtime runs one stream
-    about 2.8x faster on one core than spread over several (the paper run on the release case: 4.1 s
-    pinned against 11.7 s unpinned, with or without host devices, on 2 cores; docs/results.md).
-    Only the command line pins: main() called from Python (a notebook, a test) changes nothing, and
-    where the platform cannot pin a note says so and the job runs with XLA's default threads."""
+def command_line(main, single_stream=False):
+    """A job's command-line entry point (`python -m experiments.<job>`, `jaxsled <command>`): marks the
+    process as a command-line one, so that `start` may set XLA's host devices, then runs main(argv).
+    single_stream: a job made of single integration streams (whole runs) is first pinned to one core:
+    XLA's CPU runtime runs one stream about 2.8x faster on one core than spread over several (the paper
+    run on the release case: 4.1 s pinned against 11.7 s unpinned, with or without host devices, on 2
+    cores; docs/results.md). main() called from Python (a notebook, a test) pins nothing and sets no
+    XLA flag; where the platform cannot pin, a note says so and the job runs with XLA's default threads."""
 
     def entry(argv=None):
         import sys
 
         from jaxsled import runtime
 
-        if not runtime.can_pin():
+        global _FROM_COMMAND_LINE
+        _FROM_COMMAND_LINE = True
+        if single_stream and not runtime.can_pin():
             print("[jaxsled] note: this platform cannot pin a process to one core (os.sched_setaffinity); whole "
                   "runs use XLA's default threads", file=sys.stderr)
-        elif not runtime.backend_started():
+        elif single_stream and not runtime.backend_started():
             runtime.pin(1)
         return main(argv)
 
     return entry
+
+
+def single_stream(main):
+    """`command_line(main, single_stream=True)`: the entry point of a job made of whole runs."""
+    return command_line(main, single_stream=True)
 
 
 # the one console command: `jaxsled <command> [flags]` runs experiments.<job> as `python -m` does
@@ -113,7 +135,7 @@ COMMANDS = {
 
 def command(argv=None):
     """`jaxsled <command> [flags]`: the job's command-line entry point (its `cli`, pinned where it runs whole
-    runs, else its `main`) with the remaining flags; `jaxsled --help` lists the commands."""
+    runs) with the remaining flags; `jaxsled --help` lists the commands."""
     import difflib
     import importlib
     import sys
@@ -132,5 +154,5 @@ def command(argv=None):
         return 2
     sys.argv[0] = f"jaxsled {name}"  # the job's usage and errors name the command
     module = importlib.import_module(f"experiments.{COMMANDS[name]}")
-    getattr(module, "cli", module.main)(rest)
+    module.cli(rest)
     return 0

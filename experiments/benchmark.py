@@ -255,5 +255,8 @@ def main(argv=None):
     log(f"[benchmark] wrote {a.out / 'benchmark.json'}")
 
 
+cli = _cli.command_line(main)  # the command line: XLA host devices, one per allowed core
+
+
 if __name__ == "__main__":
-    main()
+    cli()

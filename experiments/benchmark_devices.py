@@ -60,7 +60,7 @@ def dask_child(n_workers, batches, repeats, case_name):
     import numpy as np
 
     import jaxsled
-    from jaxsled import executor, montecarlo, solve
+    from jaxsled import executor, montecarlo
 
     jaxsled.enable_float64()
     case = jaxsled.load_case(case_name)
@@ -155,5 +155,8 @@ def argparse_suppress():
     return argparse.SUPPRESS
 
 
+cli = _cli.command_line(main)  # the command line: XLA host devices, one per allowed core
+
+
 if __name__ == "__main__":
-    main()
+    cli()

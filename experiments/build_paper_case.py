@@ -10,7 +10,6 @@ data can be regenerated and audited. Thrust levels are calibrated by `experiment
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +26,8 @@ SOUND_SPEED_M_S, RHO_KG_M3 = 340.3, 1.225  # ISA sea level
 OSC_AMPLITUDE, OSC_HZ = 0.04, 11.0
 # Stage transitions: thrust dips to DIP_FRACTION of the next level over DIP_S seconds at t1 and t2.
 DIP_FRACTION, DIP_S, RAMP_S = 0.3, 0.03, 0.05
+# Thrust levels [N] before t1, t1..t2, after t2, fitted by experiments.calibrate_paper_case (provenance.md)
+LEVELS_N = (142040.87424159114, 121749.32077850669, 227737.74630770282)
 
 AERO_MACH = np.array([0.0, 0.5, 0.8, 0.95, 1.05, 1.2, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5, 6.0])
 DRAG_AREA_M2 = np.array([0.018, 0.018, 0.019, 0.027, 0.036, 0.035, 0.031, 0.028, 0.025, 0.0235, 0.022, 0.021,
@@ -61,17 +62,14 @@ def write(levels_N):
     q = 0.5 * RHO_KG_M3 * (AERO_MACH * SOUND_SPEED_M_S) ** 2
     records.atomic_write_csv(OUT / "aero.csv", np.c_[AERO_MACH, q * LIFT_AREA_M2, q * DRAG_AREA_M2, q * MOMENT_VOLUME_M3],
                              "mach,lift_N,drag_N,pitch_moment_N_m", fmt="%.4f")
-    spec = json.loads((OUT / "case.json").read_text())
-    spec["thrust_levels_N"] = [float(x) for x in levels_N]
-    records.atomic_write_text(OUT / "case.json", json.dumps(spec, indent=2) + "\n")
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--levels", type=float, nargs=3, metavar=("TA_N", "TB_N", "TC_N"), default=None,
-                   help="thrust levels [N] before t1, t1..t2, after t2 (default: those in case.json)")
+                   help="thrust levels [N] before t1, t1..t2, after t2 (default: LEVELS_N, the fitted ones)")
     a = p.parse_args(argv)
-    levels = a.levels or json.loads((OUT / "case.json").read_text())["thrust_levels_N"]
+    levels = a.levels or LEVELS_N
     write(levels)
     print(f"wrote thrust.csv, mass.csv, aero.csv in {OUT.name} with levels {levels} N")
 

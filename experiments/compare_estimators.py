@@ -20,12 +20,17 @@ from experiments import _cli
 def main(argv=None):
     p = _cli.parser(__doc__, "out/compare_estimators", quick=False, quiet=False)
     p.add_argument("--gaps-mm", type=float, nargs="+", default=[1.5, 1.9, 2.5])
-    p.add_argument("--ref-tracks", type=int, default=128)
-    p.add_argument("--tracks", type=int, default=32, help="tracks per estimate (pathwise: a quarter)")
+    p.add_argument("--ref-tracks", type=int, default=None, help="tracks of the reference slopes (default 128)")
+    p.add_argument("--tracks", type=int, default=None, help="tracks per estimate (pathwise: a quarter; default 32)")
+    p.sized_defaults = {"ref_tracks": 128, "tracks": 32}
     p.add_argument("--h", type=float, default=0.2, help="finite-difference step in u (default %(default)s = 0.4 mm; the tables in docs/results.md were measured with 0.1)")
     p.add_argument("--quick", action="store_true", help="short windows and few tracks (a smoke test)")
     a = p.parse_args(argv)
+    a.ref_tracks, a.tracks = _cli.sized(p, a, "ref_tracks", 8), _cli.sized(p, a, "tracks", 4)
     _cli.check(p, a)
+    for g in a.gaps_mm:
+        if not 1.0 <= g <= 3.0:
+            p.error(f"--gaps-mm {g}: expected gaps inside the design bounds 1.0-3.0 mm")
     _cli.start()
     import numpy as np
 
@@ -34,7 +39,7 @@ def main(argv=None):
 
     case = jaxsled.load_case(a.case_folder)
     window = montecarlo.Window(duration_s=0.02, settle_s=0.005) if a.quick else montecarlo.Window()
-    n_ref, n = (8, 4) if a.quick else (a.ref_tracks, a.tracks)
+    n_ref, n = a.ref_tracks, a.tracks
     space = design.Space.build(("gap_m",))
     ref_seeds = np.arange(5000, 5000 + n_ref)
     seeds = np.arange(1000, 1000 + n)
@@ -67,7 +72,7 @@ def main(argv=None):
                   f"{bias / comb if comb > 0 else float('inf'):+.1f} SE) in {wall:.2f} s", flush=True)
     records.write_json(a.out / "estimators.json", dict(rows=rows, window=dict(
         duration_s=window.duration_s, settle_s=window.settle_s, vx_m_s=window.vx_m_s),
-        unit="g per unit u, u = (gap - 1 mm) / 2 mm", quick=a.quick), records.provenance(a.case_folder, a.case, seeds=seeds, reference_seeds=[int(ref_seeds[0]), int(ref_seeds[-1])]))
+        unit="g per unit u, u = (gap - 1 mm) / 2 mm", quick=a.quick), records.provenance(a.case_folder, a.case, seeds=seeds, reference_seeds=ref_seeds))
     lines = ["| gap [mm] | estimator | tracks | dJ/du [g] | SE | reference | bias [SE] | wall [s] | SE^2 x wall |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -79,5 +84,8 @@ def main(argv=None):
     return rows
 
 
+cli = _cli.command_line(main)  # the command line: XLA host devices, one per allowed core
+
+
 if __name__ == "__main__":
-    main()
+    cli()

@@ -51,12 +51,22 @@ def main(argv=None):
     p = _cli.parser(__doc__, "out/friction_wear", quick=False)
     p.add_argument("--seed", type=int, default=None, help="track seed of the whole runs (default: the case file's)")
     p.add_argument("--quick", action="store_true", help="first 1.2 s only and 4 window tracks: a smoke test")
-    p.add_argument("--tracks", type=int, default=64, help="window seeds for the ensemble ratio (default %(default)s)")
+    p.add_argument("--tracks", type=int, default=None, help="window seeds for the ensemble ratio (default 64)")
+    p.sized_defaults = dict(tracks=64)
     p.add_argument("--ensemble", type=int, default=None, metavar="N",
                    help="two-pass runs on track seeds 0..N-1 for the whole-run ratio (default 8; 0 with --quick)")
     p.add_argument("--mu-samples", type=Path, default=None, help="CSV (pv_MPa_m_s, mu) of friction samples to fit")
     a = p.parse_args(argv)
+    a.tracks = _cli.sized(p, a, "tracks", 4)
     _cli.check(p, a)
+    samples = None
+    if a.mu_samples is not None:
+        from jaxsled import friction
+
+        try:
+            samples = friction.read_mu_samples(a.mu_samples)
+        except (OSError, ValueError) as err:
+            p.error(f"--mu-samples {a.mu_samples}: {err}")
     if a.tracks < 2:
         p.error(f"--tracks {a.tracks}: expected at least 2 (a standard error needs two samples)")
     a.ensemble = (0 if a.quick else 8) if a.ensemble is None else a.ensemble
@@ -67,21 +77,17 @@ def main(argv=None):
     import numpy as np
 
     import jaxsled
-    from jaxsled import analysis, plots, records, stats, validate, wear, workflow
+    from jaxsled import analysis, plots, records, stats, wear, workflow
     from jaxsled.dynamics import TH
     from jaxsled.friction import PVFriction
 
     wall0 = time.perf_counter()
     log = _cli.log_fn(a)
-    seed_label = "of the case file" if a.seed is None else a.seed
+    seed_label = jaxsled.case.file_track_seed(a.case_folder) if a.seed is None else a.seed
     case = jaxsled.load_case(a.case_folder, seed=a.seed)
     surrogate = wear.load_case_surrogate(a.case_folder)
-    samples = None
-    if a.mu_samples is not None:
-        cols = validate.read_csv_columns(a.mu_samples, ("pv_MPa_m_s", "mu"))
-        samples = (cols["pv_MPa_m_s"], cols["mu"])
     t1 = 1.2 if a.quick else case.t_end_s
-    n_tracks = 4 if a.quick else a.tracks
+    n_tracks = a.tracks
     res = workflow.run_two_pass(case, surrogate, mu_samples=samples, t1_s=t1, progress=not a.quiet,
                                 log=lambda m: log(f"[friction_wear] {m[11:]}"))
     s1, o1 = analysis.summarise(res.pass1, res.case1)
@@ -171,7 +177,8 @@ def main(argv=None):
     summary["wall_s"] = time.perf_counter() - wall0
     summary = records.jsonable(summary)  # NaN -> None, as the table below reads it
     records.write_json(a.out / "summary.json", summary, records.provenance(
-        a.case_folder, case.name, scheme=res.pass1.scheme, track_seed=seed_label))
+        a.case_folder, case.name, scheme=res.pass1.scheme, seeds=[seed_label], window_seeds=np.arange(1000, 1000 + n_tracks),
+        ensemble_seeds=list(range(a.ensemble))))
 
     lines = ["# jaxsled vs Dang et al. (2022): friction and wear", "",
              "| quantity | jaxsled | paper | relative difference | criterion | met |", "|---|---|---|---|---|---|"]

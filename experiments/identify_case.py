@@ -126,5 +126,8 @@ def assess(a, case, targets, evaluation, points=None):
     return rows
 
 
+cli = _cli.command_line(main)  # the command line: XLA host devices, one per allowed core
+
+
 if __name__ == "__main__":
-    main()
+    cli()

@@ -50,5 +50,8 @@ def main(argv=None):
     return out
 
 
+cli = _cli.command_line(main)  # the command line: XLA host devices, one per allowed core
+
+
 if __name__ == "__main__":
-    main()
+    cli()

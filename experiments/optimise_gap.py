@@ -38,8 +38,9 @@ OUTPUTS = ("optimise.json", "sweep.png", "iterations.png", "estimator_validation
 
 def main(argv=None):
     p = _cli.parser(__doc__, "out/optimise_gap", quick=False, quiet=True)
-    p.add_argument("--tracks", type=int, default=64, help="track seeds in the sweep (default %(default)s)")
-    p.add_argument("--gaps", type=int, default=9, help="sweep gaps over 1.0-3.0 mm (default %(default)s)")
+    p.add_argument("--tracks", type=int, default=None, help="track seeds in the sweep (default 64)")
+    p.add_argument("--gaps", type=int, default=None, help="sweep gaps over 1.0-3.0 mm (default 9)")
+    p.sized_defaults = dict(tracks=64, gaps=9)
     p.add_argument("--quick", action="store_true", help="a smoke test under a minute: 5 gaps, 4 tracks, short windows")
     p.add_argument("--params", nargs="+", default=["gap_m"], help="design variables (default gap_m); also "
                    "stiffness, damping, dmax_m, exponent, and per slipper, e.g. gap_m[0] gap_m[2]")
@@ -63,7 +64,22 @@ def main(argv=None):
                    help="evaluate the sweep's chunks on Dask: local:N (a LocalCluster of N worker processes) or "
                         "tcp://HOST:PORT (a running scheduler); default: in this process")
     a = p.parse_args(argv)
+    a.tracks, a.gaps = _cli.sized(p, a, "tracks", 4), _cli.sized(p, a, "gaps", 5)
     _cli.check(p, a)
+    if a.iterations < 1:
+        p.error(f"--iterations {a.iterations}: expected at least 1")
+    if a.random_search < 0:
+        p.error(f"--random-search {a.random_search}: expected 0 (none) or a number of random designs")
+    from jaxsled.design import DESIGN_FIELDS, split_name
+
+    for name in a.params:
+        try:
+            field, _ = split_name(name)
+        except ValueError as err:
+            p.error(f"--params {name}: {err}")
+        if field not in DESIGN_FIELDS:
+            p.error(f"--params {name}: unknown design variable; expected some of {', '.join(DESIGN_FIELDS)} "
+                    "(or field[slipper index], e.g. gap_m[0])")
     if a.chunk_tracks < 1:
         p.error(f"--chunk-tracks {a.chunk_tracks}: expected at least 1 track seed per chunk")
     from jaxsled import executor
@@ -83,7 +99,7 @@ def main(argv=None):
     import numpy as np
 
     import jaxsled
-    from jaxsled import design, montecarlo, plots, records, solve, stats, store
+    from jaxsled import design, montecarlo, plots, records, stats, store
 
     log = _cli.log_fn(a)
     wall0 = time.perf_counter()
@@ -104,7 +120,7 @@ def main(argv=None):
         case = eqx.tree_at(lambda c: c.wear, case, profile)
         worn_at = dict(window_position_m=s_w, wear_height_mm=float(np.interp(s_w, wr.s_grid_m, wr.height_m) * 1e3))
         log(f"[optimise_gap]   window at s = {s_w:.0f} m, wear height there {worn_at['wear_height_mm']:.3f} mm")
-    n_gaps, n_tracks = (5, 4) if a.quick else (a.gaps, a.tracks)
+    n_gaps, n_tracks = a.gaps, a.tracks
     seeds = np.arange(a.seed, a.seed + n_tracks)
     space = design.Space.build(a.params, case=case)
     gaps_mm = np.linspace(1.0, 3.0, n_gaps)
@@ -112,8 +128,9 @@ def main(argv=None):
     # 1. sweep: every gap on the same tracks, in stored chunks of seeds
     t = time.perf_counter()
     with executor.open_executor(a.cluster) as ex:
-        chunks = executor.make_chunks(case, {"gap_m": gaps_mm * 1e-3}, seeds, window, montecarlo.default_scheme(case),
-                                      a.chunk_tracks, ex.platform())
+        scheme = montecarlo.default_scheme(case)  # a gap changes no time scale: one step for every design
+        chunks = executor.make_chunks(case, {"gap_m": gaps_mm * 1e-3}, seeds, window, scheme, a.chunk_tracks,
+                                      ex.platform())
         log(f"[optimise_gap] sweep: {n_gaps} gaps x {n_tracks} tracks, window {window.duration_s} s at "
             f"{window.vx_m_s} m/s, {len(chunks)} chunks on {ex!r}"
             + (f" ({len(chunk_store)} stored chunks in {chunk_store.folder})" if a.resume else ""))
@@ -243,7 +260,9 @@ def main(argv=None):
     for name, fig in figs.items():
         fig.savefig(a.out / name, dpi=110)
     result["wall_s"] = time.perf_counter() - wall0
-    records.write_json(a.out / "optimise.json", result, records.provenance(a.case_folder, case.name, seeds=seeds))
+    records.write_json(a.out / "optimise.json", result, records.provenance(
+        a.case_folder, case.name, scheme=scheme, seeds=seeds, validation_seeds=val_seeds,
+        optimiser_seeds=opt_seeds))
     log(f"[optimise_gap] sweep minimum {sweep_min:.2f} mm (90 % CI {sweep_ci[0]:.2f}-{sweep_ci[1]:.2f}); "
         + (f"optimiser {optimum:.2f} mm ({'inside' if result['optimum_inside_sweep_ci'] else 'outside'} the CI) "
            if optimum is not None else "")
@@ -252,5 +271,8 @@ def main(argv=None):
     return result
 
 
+cli = _cli.command_line(main)  # the command line: XLA host devices, one per allowed core
+
+
 if __name__ == "__main__":
-    main()
+    cli()

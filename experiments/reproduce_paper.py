@@ -27,13 +27,12 @@ from experiments import _cli
 
 
 def main(argv=None):
-    p = _cli.parser(__doc__, "out/reproduce_paper", quick=False)
+    p = _cli.parser(__doc__, "out/reproduce_paper", quick=False, scheme=True)
     p.add_argument("--seed", type=int, default=None, help="track seed (default: the case file's)")
     p.add_argument("--quick", action="store_true", help="first 1.2 s only: a smoke test in well under a minute")
     p.add_argument("--ensemble", type=int, default=None, metavar="N",
                    help="also run whole runs on track seeds 0..N-1 and report medians and ranges "
                         "(default 8; 0 with --quick)")
-    p.add_argument("--scheme", default=None, help="solver scheme name: rk4, symplectic_euler (default: the package default)")
     p.add_argument("--test-data", default=None, metavar="FILE.csv",
                    help="a measured run to compare with (t_s, x_m and/or vx_m_s, ay_front_g or ay_front_m_s2)")
     a = p.parse_args(argv)
@@ -59,7 +58,7 @@ def main(argv=None):
     from jaxsled import analysis, dynamics, plots, records, solve
 
     wall0 = time.perf_counter()
-    seed_label = "of the case file" if a.seed is None else a.seed
+    seed_label = jaxsled.case.file_track_seed(a.case_folder) if a.seed is None else a.seed
     log(f"[reproduce_paper] loading the case {a.case!r} (track seed {seed_label})")
     case = jaxsled.load_case(a.case_folder, seed=a.seed)
     t1 = 1.2 if a.quick else case.t_end_s
@@ -129,7 +128,9 @@ def main(argv=None):
     for name, fig in figs.items():
         fig.savefig(a.out / name, dpi=110)
     summary["wall_s"] = time.perf_counter() - wall0
-    records.write_json(a.out / "summary.json", summary, records.provenance(a.case_folder, case.name, scheme=sol.scheme, track_seed=seed_label))
+    records.write_json(a.out / "summary.json", summary, records.provenance(
+        a.case_folder, case.name, scheme=sol.scheme, seeds=[seed_label],
+        ensemble_seeds=summary.get("ensemble", {}).get("seeds", [])))
     md = analysis.comparison_markdown({k: (float("nan") if v is None else v) for k, v in summary.items()})
     note = ("\n_Quick run (first 1.2 s only): the targets are defined on the whole 9.475 s run._\n" if a.quick else "")
     diag = (f"\nDiagnostic (not a paper statistic): contact sign ratio over the run above Mach 4 "

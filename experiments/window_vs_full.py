@@ -23,6 +23,11 @@ def main(argv=None):
     p.add_argument("--window-tracks", type=int, default=64)
     a = p.parse_args(argv)
     _cli.check(p, a)
+    for g in a.gaps_mm:
+        if not 0.05 <= g <= 20.0:
+            p.error(f"--gaps-mm {g}: expected a gap in millimetres, 0.05-20 mm")
+    if a.full_seeds < 2 or a.window_tracks < 2:
+        p.error(f"--full-seeds {a.full_seeds}, --window-tracks {a.window_tracks}: expected at least 2 each")
     _cli.start()
     import numpy as np
 
@@ -47,8 +52,8 @@ def main(argv=None):
               f"windows {win.mean_g[0]:.1f} +- {win.se_g[0]:.1f} g ({a.window_tracks} tracks): {diff:+.1f} SE",
               flush=True)
     out = dict(rows=rows, wall_s=time.perf_counter() - t0)
-    records.write_json(a.out / "window_vs_full.json", out, records.provenance(a.case_folder, a.case, window_seeds=[1000, 1000 + a.window_tracks - 1],
-                                                                      full_run_seeds=[0, a.full_seeds - 1]))
+    records.write_json(a.out / "window_vs_full.json", out, records.provenance(a.case_folder, a.case, window_seeds=np.arange(1000, 1000 + a.window_tracks),
+                                                                      full_run_seeds=np.arange(a.full_seeds)))
     return out
 
 

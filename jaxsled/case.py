@@ -17,10 +17,10 @@ import numpy as np
 
 from . import params, records, validate
 from .runtime import require_float64
-from .contact import AbstractContact, ExactContact, SmoothContact
+from .contact import AbstractContact, ExactContact
 from .friction import AbstractFriction, ConstantFriction, PVFriction
 from .loads import G_M_S2, AeroFluctuation, Loads, Table
-from .track import BandSpectrum, TrackProfile, TrackSpectrum, synthesize
+from .track import BandSpectrum, TrackProfile, TrackSpectrum, check_seeds, synthesize
 
 DATA_DIR = Path(__file__).parent / "data"
 
@@ -137,6 +137,7 @@ class Case(eqx.Module):
 
     def __check_init__(self):
         require_float64(f"case {self.name!r}")
+        validate.concrete_fields(self, positive=("friction_v_reg_m_s", "t_end_s", "gravity_m_s2"))
         if not isinstance(self.contact, AbstractContact):
             raise TypeError(f"case {self.name!r}: contact = {self.contact!r}; expected a contact law, an instance of "
                             "jaxsled.contact.AbstractContact (ExactContact(), SmoothContact(width_m))")
@@ -152,16 +153,20 @@ class Case(eqx.Module):
     def with_gap(self, gap_m):
         """The same case with every slipper's gap set to gap_m [m] (scalar or one per slipper; traceable).
 
-        Concrete values are checked: finite, > 0 and below 20 mm (a larger one is likely mm)."""
+        Concrete values are checked: finite, 0.05-20 mm (outside, likely mm or um given as metres),
+        and one value or one per slipper."""
         if not isinstance(gap_m, jax.core.Tracer):
-            validate.gap_m("with_gap: gap_m", gap_m)
+            g = validate.gap_m("with_gap: gap_m", gap_m)
+            if g.ndim > 1 or g.size not in (1, self.slippers.count):
+                raise ValueError(f"with_gap: gap_m of shape {g.shape}; expected one gap or one per slipper "
+                                 f"({self.slippers.count})")
         return params.apply(self, {"slippers.gap_m": gap_m})
 
 
 CASE_KEYS = {  # key: (required, type) of case.json; nested objects are checked by their own readers
     "name": (False, str), "description": (False, str), "t_end_s": (True, float), "sound_speed_m_s": (False, float),
     "friction_v_reg_m_s": (False, float), "friction": (True, dict), "slippers": (True, dict), "track": (True, dict),
-    "aero_fluctuation": (False, dict), "mount": (False, dict), "thrust_levels_N": (False, list), "provenance": (False, str),
+    "aero_fluctuation": (False, dict), "mount": (False, dict), "provenance": (False, str),
 }
 SLIPPER_KEYS = ("xi_m", "eta_m", "gap_m", "stiffness_N_per_m_e", "exponent", "damping_N_s_per_m", "dmax_m", "area_m2")
 TRACK_GRID_KEYS = ("length_m", "ds_m", "seed", "x0_m")
@@ -238,6 +243,11 @@ def read_spec(folder):
     return records.read_json(Path(folder) / "case.json", "case")
 
 
+def file_track_seed(folder):
+    """The track seed of case.json (0 where it names none): the rail of `load_case(folder)` without a seed."""
+    return int(read_spec(folder)["track"].get("seed", 0))
+
+
 def load_case(name_or_folder="dang2022", seed=None, track=None):
     """Load a case folder (built-in name or path). The track is synthesised from case.json's spectrum
     with `seed` (default: the file's seed) unless a TrackProfile is passed as `track`.
@@ -245,6 +255,8 @@ def load_case(name_or_folder="dang2022", seed=None, track=None):
     case.json is read strictly: unknown keys are errors (with a did-you-mean), so are missing
     required keys and strings where numbers belong; every error names the file and the field."""
     require_float64(f"load_case({str(name_or_folder)!r})")
+    if seed is not None:
+        check_seeds([seed], "load_case: seed")
     folder = case_folder(name_or_folder)
     path = folder / "case.json"
     spec = read_spec(folder)
@@ -287,13 +299,13 @@ def load_case(name_or_folder="dang2022", seed=None, track=None):
         elif fluct is not None and track.aero_n is None:
             raise ValueError(f"{path}: the case has an aero_fluctuation but the given track has no aero process; "
                              "build it with AeroFluctuation.realise")
+        loads = load_loads(folder, _number(f"{path}: sound_speed_m_s", spec.get("sound_speed_m_s", 340.3)))
+        return Case(slippers=slippers, loads=loads, track=track, friction=friction,
+                    friction_v_reg_m_s=float(spec.get("friction_v_reg_m_s", 0.01)), t_end_s=float(spec["t_end_s"]),
+                    spectrum=spectrum, aero_fluctuation=fluct, mount=mount, name=str(spec.get("name", folder.name)))
     except ValueError as err:
         msg = str(err)
         raise ValueError(msg if str(path) in msg else f"{path}: {msg}") from None
-    loads = load_loads(folder, _number("sound_speed_m_s", spec.get("sound_speed_m_s", 340.3)))
-    return Case(slippers=slippers, loads=loads, track=track, friction=friction,
-                friction_v_reg_m_s=float(spec.get("friction_v_reg_m_s", 0.01)), t_end_s=float(spec["t_end_s"]),
-                spectrum=spectrum, aero_fluctuation=fluct, mount=mount, name=str(spec.get("name", folder.name)))
 
 
 def save_case(case, folder, template=None, description=None, provenance=None):
@@ -329,7 +341,6 @@ def save_case(case, folder, template=None, description=None, provenance=None):
     if case.mount is not None:
         spec["mount"] = {k: (case.mount.accelerometer if k == "accelerometer" else float(getattr(case.mount, k)))
                          for k in MOUNT_KEYS}
-    spec.pop("thrust_levels_N", None)
     spec["t_end_s"] = float(case.t_end_s)
     spec["sound_speed_m_s"] = float(case.loads.sound_speed_m_s)
     spec["friction_v_reg_m_s"] = float(case.friction_v_reg_m_s)
@@ -343,6 +354,9 @@ def save_case(case, folder, template=None, description=None, provenance=None):
     records.atomic_write_csv(folder / "aero.csv", np.c_[np.asarray(L.aero_table.x), ae],
                              "mach,lift_N,drag_N,pitch_moment_N_m")
     records.atomic_write_text(folder / "case.json", json.dumps(spec, indent=2) + "\n")
+    records.write_json(folder / "provenance.json", dict(written_by="jaxsled.case.save_case",
+                                                        template=template.name),
+                       records.provenance(folder, case.name))  # what wrote the folder; load_case reads case.json
     return folder
 
 

@@ -138,6 +138,14 @@ class Space(eqx.Module):
         """SI design points for montecarlo.evaluate from unit points u (D, k)."""
         return {k: np.asarray(v) for k, v in self.fields(self.to_si(np.atleast_2d(u))).items()}
 
+    def check_point(self, u, where):
+        """A unit point u (k,) of this space as a float array: one finite coordinate per design variable."""
+        u = np.asarray(u, dtype=float)
+        if u.shape != (len(self.names),) or not np.all(np.isfinite(u)):
+            raise ValueError(f"{where}: u = {u.tolist()} of shape {u.shape}; expected {len(self.names)} finite unit "
+                             f"coordinates, one per design variable {self.names}")
+        return u
+
     def default_scheme(self, case):
         """`montecarlo.default_scheme` over the box's corners: one step, that of the stiffest corner, for
         every point an optimisation or an estimator visits (a gap alone changes no time scale)."""
@@ -173,7 +181,7 @@ def fd_gradient(case, space, u, seeds, h=0.2, window=Window(), scheme=None, trac
     curve is smooth on the scale of 0.4 mm (docs/results.md, gap design), so the bias stays small."""
     t = time.perf_counter()
     scheme = space.default_scheme(case) if scheme is None else scheme
-    u = np.asarray(u, dtype=float)
+    u = space.check_point(u, "fd_gradient")
     k = u.size
     pts = np.concatenate([u + h * np.eye(k), u - h * np.eye(k)])
     res = montecarlo.evaluate(case, space.designs(pts), seeds, window, scheme, tracks)
@@ -196,7 +204,7 @@ def smoothed_gradient(case, space, u, seeds, sigma=0.2, directions=4, key=0, win
     terms. Standard error over tracks (directions are shared, so it is conditional on the draw)."""
     t = time.perf_counter()
     scheme = space.default_scheme(case) if scheme is None else scheme
-    u = np.asarray(u, dtype=float)
+    u = space.check_point(u, "smoothed_gradient")
     if directions < u.size:
         raise ValueError(f"smoothed_gradient: {directions} directions for {u.size} variables; expected at least {u.size}")
     eps = np.random.default_rng(key).standard_normal((directions, u.size))
@@ -259,6 +267,7 @@ def pathwise_gradient(case, space, u, seeds, window=Window(), scheme=None, track
     """jax.grad of each track's window RMS, averaged over tracks (horizon_s: truncated back-propagation)."""
     t = time.perf_counter()
     scheme = space.default_scheme(case) if scheme is None else scheme
+    u = space.check_point(u, "pathwise_gradient")
     tracks = montecarlo.window_tracks(case, window, np.atleast_1d(seeds)) if tracks is None else tracks
     (vals, codes), g = _pathwise_jit(case, space, jnp.asarray(u, dtype=jnp.float64), window, tracks, scheme,
                                      horizon_s)
@@ -376,6 +385,9 @@ def minimise(estimate, u0, iterations=12, learning_rate=0.15, clip=1.0, callback
     state = opt.init(u)
     for it in range(iterations):
         grad, info = estimate(np.asarray(u), it)
+        if np.shape(grad) != u.shape or not np.all(np.isfinite(grad)):
+            raise ValueError(f"minimise: iteration {it}: a gradient {np.asarray(grad).tolist()} of shape "
+                             f"{np.shape(grad)}; expected {u.shape[0]} finite components, one per coordinate of u0")
         if callback is not None:
             callback(it, np.asarray(u), info)
         updates, state = opt.update(jnp.asarray(grad, dtype=jnp.float64), state, u)

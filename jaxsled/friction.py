@@ -64,6 +64,33 @@ def friction_force(normal_N, slide_speed_m_s, mu, v_reg_m_s):
     return -mu * jnp.abs(normal_N) * jnp.tanh(slide_speed_m_s / v_reg_m_s)
 
 
+def check_mu_samples(pv_MPa_m_s, mu, where=""):
+    """Friction samples as float arrays: finite, at least 5, PV >= 0 [MPa m/s] over a range, 0 < mu < 2."""
+    import numpy as np
+
+    from . import validate
+
+    x = validate.finite_array(f"{where}pv_MPa_m_s", pv_MPa_m_s, min_size=5)
+    y = validate.finite_array(f"{where}mu", mu, min_size=5)
+    if x.shape != y.shape:
+        raise ValueError(f"{where}mu: {y.size} samples for {x.size} PV values; expected equal lengths")
+    validate.positive(f"{where}pv_MPa_m_s", x, allow_zero=True)
+    if not x.max() > x.min():
+        raise ValueError(f"{where}pv_MPa_m_s: every sample at {x.min()}; expected samples over a range of PV")
+    bad = np.flatnonzero((y <= 0) | (y >= 2))
+    if bad.size:
+        raise ValueError(f"{where}mu: value {y[bad[0]]} at index {bad[0]}; expected 0 < mu < 2")
+    return x, y
+
+
+def read_mu_samples(path):
+    """(PV [MPa m/s], mu) samples from a CSV with columns pv_MPa_m_s, mu, checked (`check_mu_samples`)."""
+    from . import validate
+
+    cols = validate.read_csv_columns(path, ("pv_MPa_m_s", "mu"))
+    return check_mu_samples(cols["pv_MPa_m_s"], cols["mu"], f"{path}: ")
+
+
 def fit_pv_friction(pv_MPa_m_s, mu, iterations=200):
     """Least-squares fit of Eq. 18's form to (PV [MPa m/s], mu) samples; returns (PVFriction, report).
 
@@ -74,17 +101,13 @@ def fit_pv_friction(pv_MPa_m_s, mu, iterations=200):
     """
     import numpy as np
 
-    from . import validate
-
-    x = validate.finite_array("pv_MPa_m_s", pv_MPa_m_s, min_size=5)
-    y = validate.finite_array("mu", mu, min_size=5)
-    if x.shape != y.shape:
-        raise ValueError(f"mu: {y.size} samples for {x.size} PV values; expected equal lengths")
-    validate.positive("pv_MPa_m_s", x, allow_zero=True)
-    bad = np.flatnonzero((y <= 0) | (y >= 2))
-    if bad.size:
-        raise ValueError(f"mu: value {y[bad[0]]} at index {bad[0]}; expected 0 < mu < 2")
-    scale = max(float(x.max()), 1e-12)
+    x, y = check_mu_samples(pv_MPa_m_s, mu)
+    if np.ptp(y) <= 1e-9 * y.max():
+        raise ValueError(f"fit_pv_friction: mu = {y[0]} at every PV; a constant mu has no decay to fit: use "
+                         f"ConstantFriction({y[0]})")
+    if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
+        raise ValueError(f"fit_pv_friction: iterations = {iterations!r}; expected an integer >= 1")
+    scale = float(x.max())
     xs = x / scale
 
     def model(p):
@@ -106,7 +129,7 @@ def fit_pv_friction(pv_MPa_m_s, mu, iterations=200):
     cost = np.sum((r - y) ** 2)
     for _ in range(iterations):
         jtj, g = jac.T @ jac, jac.T @ (r - y)
-        step = np.linalg.solve(jtj + lam * np.diag(np.diag(jtj) + 1e-30), -g)
+        step = np.linalg.lstsq(jtj + lam * np.diag(np.diag(jtj) + 1e-30), -g, rcond=None)[0]  # singular: a flat mu
         r_new, jac_new = model(p + step)
         cost_new = np.sum((r_new - y) ** 2)
         if cost_new < cost:
@@ -120,7 +143,8 @@ def fit_pv_friction(pv_MPa_m_s, mu, iterations=200):
         a1, b1, a2, b2 = a2, b2, a1, b1
     if a1 < 0 or a2 < 0:
         raise ValueError(f"fit_pv_friction: the best fit has a negative amplitude (a1 = {a1:.4g}, a2 = {a2:.4g}): "
-                         "the samples are not of Eq. 18's decaying form (does mu rise with PV?)")
+                         "the samples are not of Eq. 18's form, two decaying exponentials with amplitudes >= 0 "
+                         "(a mu that rises with PV, or falls linearly towards zero, is not)")
     resid = r - y
     report = dict(a1=float(a1), b1=float(b1), a2=float(a2), b2=float(b2), samples=int(x.size),
                   rms_residual=float(np.sqrt(np.mean(resid**2))), max_abs_residual=float(np.max(np.abs(resid))))

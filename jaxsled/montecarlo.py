@@ -114,6 +114,28 @@ def apply_design(case, design):
 OFF_SEGMENT = 255  # result code of a window whose sled ran past the end of its rail segment
 
 
+def check_segments(case, window, tracks, n_expected):
+    """Concrete track segments for a window: n_expected of them, each starting behind the rear slipper
+    (the sled starts at x = 0) and reaching past the front slipper's travel, vx_m_s duration_s."""
+    n = sharding.batch_size(tracks)
+    if n != n_expected:
+        raise ValueError(f"evaluate: {n} track segments for {n_expected} seeds; expected one segment per seed "
+                         "(and per spectrum)")
+    if isinstance(tracks.x0_m, jax.core.Tracer):
+        return
+    xi = np.asarray(case.slippers.xi_m)
+    x0, end = np.asarray(tracks.x0_m), np.asarray(tracks.x0_m + tracks.length_m)
+    if np.max(x0) > xi.min():
+        raise ValueError(f"evaluate: a track segment starts at x0_m = {np.max(x0):g} m, ahead of the rear slipper "
+                         f"at {xi.min():g} m when the window starts (x = 0); expected x0_m <= {xi.min():g} m "
+                         "(window_tracks starts at -margin_m)")
+    need = xi.max() + window.vx_m_s * window.duration_s
+    if np.min(end) < need:
+        raise ValueError(f"evaluate: a track segment ends at {np.min(end):.1f} m; the window ({window.duration_s} s "
+                         f"at {window.vx_m_s} m/s) needs the rail to at least {need:.1f} m (window_length_m gives "
+                         f"{window_length_m(window):.0f} m from -margin_m)")
+
+
 def window_start(case, window, track):
     """The case on one track segment, its initial state (at rest on the rail at x = 0, speed vx_m_s) and t0 [s]."""
     c = eqx.tree_at(lambda c: c.track, case, track)
@@ -237,6 +259,7 @@ def evaluate(case, designs=None, seeds=range(32), window=Window(), scheme=None, 
     tracks = window_tracks(case, window, seeds, spectra=spectra) if tracks is None else tracks
     spectrum_index = np.repeat(np.arange(n_spectra), seeds.size)
     seeds = np.tile(seeds, n_spectra)
+    check_segments(case, window, tracks, seeds.size)
     scheme = default_scheme(case, designs, spectra) if scheme is None else scheme
     n = solve.bucket_steps(scheme.max_steps(window.duration_s))
     batched = {k: jnp.asarray(v) for k, v in designs.items()}

@@ -131,8 +131,11 @@ def provenance(case_folder=None, case_name=None, scheme=None, seeds=None, **extr
                            sha256_16=case_hash(case_folder))
     if scheme is not None:
         out["scheme"] = getattr(scheme, "name", str(scheme))
-    if seeds is not None:
-        s = np.atleast_1d(np.asarray(seeds))
-        out["seeds"] = dict(first=int(s[0]), last=int(s[-1]), count=int(s.size)) if s.size > 8 else s.tolist()
-    out.update(extra)
+    for key, value in (("seeds", seeds), *extra.items()):
+        if key.endswith("seeds") and value is not None:  # seeds, window_seeds, ...: compact when many
+            s = np.unique(np.asarray(value, dtype=np.int64))
+            contiguous = s.size > 8 and s[-1] - s[0] + 1 == s.size
+            value = dict(first=int(s[0]), last=int(s[-1]), count=int(s.size)) if contiguous else s.tolist()
+        if value is not None:
+            out[key] = value
     return out

@@ -283,7 +283,7 @@ def synthesize(spectrum, length_m, ds_m, seeds, x0_m=0.0, stream=0):
         )
     n = int(math.ceil(length_m / ds_m)) + 1
     n += n % 2
-    seeds = check_seeds(seeds) if not isinstance(seeds, jax.Array) else seeds
+    seeds = seeds if isinstance(seeds, jax.core.Tracer) else check_seeds(seeds)
     omega = 2 * np.pi * np.fft.rfftfreq(n, d=ds_m)
     domega = 2 * np.pi / (n * ds_m)
     psd_vals = spectrum.psd(jnp.asarray(omega))
@@ -299,6 +299,8 @@ def check_seeds(seeds, name="seeds"):
     raw = np.atleast_1d(np.asarray(seeds))
     if raw.ndim != 1 or raw.size == 0:
         raise ValueError(f"{name}: shape {raw.shape}; expected a non-empty 1-D list of integers")
+    if raw.dtype.kind not in "iuf":
+        raise ValueError(f"{name}: {raw.tolist()[:4]} of type {raw.dtype}; expected integer seeds in 0..2**32-1")
     if raw.dtype.kind not in "iu":
         f = raw.astype(float)
         if not np.all(np.isfinite(f) & (f == np.round(f))):
@@ -339,9 +341,23 @@ def profile_from_samples(x_m, h_m, ds_m=None, detrend_profile=True, source="prof
     if x.shape != h.shape:
         raise ValueError(f"{source}: {x.size} positions for {h.size} heights; expected equal lengths")
     steps = np.diff(x)
+    span = x[-1] - x[0]
+    if span < 1.0:
+        raise ValueError(f"{source}: position_m spans {span:g} m; a rail profile under 1 m is implausible: are the "
+                         "positions in km? (expected metres)")
+    med = float(np.median(steps))
+    if steps.max() > 10 * med:
+        i = int(np.argmax(steps))
+        raise ValueError(f"{source}: position_m: a step of {steps[i]:g} m after index {i}, {steps[i] / med:.3g} times "
+                         f"the median step {med:g} m; expected a uniformly sampled profile (resample it, or cut it "
+                         "at the gap)")
     if detrend_profile:
         h = detrend(x, h)
-    ds = float(np.median(steps)) if ds_m is None else float(ds_m)
+    rms = float(np.sqrt(np.mean(detrend(x, h) ** 2)))
+    if rms > 0.01:
+        raise ValueError(f"{source}: height_m: RMS {rms:g} m after detrending; a rail irregularity above 10 mm RMS "
+                         "is implausible: are the heights in mm? (expected metres)")
+    ds = med if ds_m is None else float(ds_m)
     if not ds > 0:
         raise ValueError(f"{source}: ds_m = {ds}; expected > 0")
     n = int(np.floor((x[-1] - x[0]) / ds)) + 1

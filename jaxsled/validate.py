@@ -79,12 +79,19 @@ def concrete_fields(obj, positive=(), nonnegative=(), finite=()):
                 raise ValueError(f"{cls}.{name} = {v}; expected a finite value" + (f" {want}" if want else ""))
 
 
+GAP_PLAUSIBLE_M = (5e-5, 0.02)  # a slipper-rail gap outside 0.05-20 mm is a unit mistake, not a design
+
+
 def gap_m(name, values):
-    """Finite gaps [m] > 0 and below 20 mm (a larger one is likely millimetres given as metres)."""
+    """Finite gaps [m] in 0.05-20 mm: a larger one is likely millimetres given as metres, a smaller one
+    (below the static sag of a few um the slippers would rest on both faces) likely a gap divided twice."""
     arr = positive(name, values)
-    if arr.size and arr.max() > 0.02:
+    if arr.size and arr.max() > GAP_PLAUSIBLE_M[1]:
         raise ValueError(f"{name}: {arr.max()} m; a slipper-rail gap above 20 mm is implausible: this looks like "
                          "millimetres (gaps are in metres, e.g. 1.9e-3)")
+    if arr.size and arr.min() < GAP_PLAUSIBLE_M[0]:
+        raise ValueError(f"{name}: {arr.min()} m; a slipper-rail gap below 0.05 mm is implausible (the slippers' "
+                         "static sag is a few um): gaps are in metres, e.g. 1.9e-3")
     return arr
 
 

@@ -39,7 +39,6 @@ thinner zone), not from a notch placed in w(v).
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from pathlib import Path
 
@@ -272,9 +271,17 @@ def wear_rates(surrogate, speeds_m_s, pressures_Pa, contact_fractions, smooth_wi
     if not any(isinstance(a, jax.core.Tracer) for a in arrays):
         validate.positive("wear_rates: speeds_m_s", speeds_m_s, allow_zero=True)
         validate.positive("wear_rates: pressures_Pa", pressures_Pa, allow_zero=True)
+        p = validate.positive("wear_rates: pressures_Pa", pressures_Pa, allow_zero=True)
         f = validate.positive("wear_rates: contact_fractions", contact_fractions, allow_zero=True)
         if np.any(f > 1):
             raise ValueError(f"wear_rates: contact_fractions: value {f.max()}; expected a fraction in [0, 1]")
+        shapes = {np.shape(a) for a in arrays}
+        if len(shapes) != 1:
+            raise ValueError(f"wear_rates: speeds, pressures and contact fractions of shapes "
+                             f"{[np.shape(a) for a in arrays]}; expected one value of each per point")
+        if np.any((p > 0) & (p < 1e3)):
+            raise ValueError(f"wear_rates: pressures_Pa: value {p[(p > 0) & (p < 1e3)].ravel()[0]} Pa; an RMS contact "
+                             "pressure below 1 kPa is implausible: are the pressures in MPa? (expected Pa)")
     return _wear_rates(surrogate, speeds_m_s, pressures_Pa, contact_fractions, smooth_width)
 
 

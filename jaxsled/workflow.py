@@ -138,7 +138,9 @@ def run_two_pass(case, surrogate, mu_samples=None, t1_s=None, scheme=None, progr
     """Run Fig. 10: pass 1 (mu = 0.2, no wear), friction fit and wear, pass 2 (fitted mu(PV), worn gap).
 
     mu_samples: (PV [MPa m/s], mu) arrays to fit; by default Eq. 18 evaluated at pass 1's ten PV
-    points (the paper's friction FE model is not reproduced; the fit tool refits its samples).
+    points (the paper's friction FE model is not reproduced; the fit tool refits its samples). A
+    pass 1 too short to reach the wear speeds (the same PV at every point) has nothing to fit: pass 2
+    then uses Eq. 18 with the paper's constants, and the fit report's `note` says so.
     """
     t1 = case.t_end_s if t1_s is None else t1_s
     walls = {}
@@ -147,14 +149,20 @@ def run_two_pass(case, surrogate, mu_samples=None, t1_s=None, scheme=None, progr
     case1, sol1, inputs = pass_one(case, t1, scheme, progress)
     walls["pass1_s"] = time.perf_counter() - t0  # includes the pass-1 statistics
     t0 = time.perf_counter()
+    pv = inputs["pv_MPa_m_s"]
+    fit_samples = mu_samples is not None or np.ptp(pv) > 0  # not in a short pass 1: the same PV at every point
     if mu_samples is None:
-        pv = inputs["pv_MPa_m_s"]
         mu_samples = (pv, np.asarray(PVFriction().mu(pv, 1.0)))
-    friction, fit = fit_pv_friction(*mu_samples)
+    if not fit_samples:
+        friction = PVFriction()
+        fit = dict(note=f"pass 1 (0 -> {t1} s) saw PV = {float(pv[0])} MPa m/s at every wear speed, nothing to fit: "
+                        "pass 2 uses Eq. 18 with the paper's constants", samples=int(pv.size), rms_residual=None)
+    else:
+        friction, fit = fit_pv_friction(*mu_samples)
     wr = wear_from_pass_one(sol1, inputs, surrogate)
     walls["wear_s"] = time.perf_counter() - t0
-    log(f"[two_pass] mu(PV) fit: rms residual {fit['rms_residual']:.2e}; wear height at "
-        f"{wr.s_grid_m[-1]:.0f} m: {wr.height_m[-1] * 1e3:.4f} mm")
+    said = fit["note"] if "note" in fit else f"fit, rms residual {fit['rms_residual']:.2e}"
+    log(f"[two_pass] mu(PV): {said}; wear height at {wr.s_grid_m[-1]:.0f} m: {wr.height_m[-1] * 1e3:.4f} mm")
     case2 = eqx.tree_at(lambda c: (c.friction, c.wear), case, (friction, wr.profile()))
     t0 = time.perf_counter()
     log("[two_pass] pass 2: fitted mu(PV), worn gap g0 + h(s)")

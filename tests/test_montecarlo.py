@@ -101,12 +101,21 @@ def test_common_random_numbers_identified_cases(name):
 
 
 def test_window_longer_than_its_segment_is_an_error(release_case):
-    """Tracks made for a short window, used for a long one: an error, not a number from held end heights."""
+    """Tracks made for a short window, used for a long one: an error before any compile; and a segment
+    that ends 1 cm past the front slipper's travel at the window's speed, which the sled overruns as it
+    accelerates: an error from the run (its result code), not a number from held end heights."""
+    from jaxsled import track
+
     short = montecarlo.Window(duration_s=0.01, settle_s=0.002)
+    long_window = montecarlo.Window(duration_s=0.06, settle_s=0.01)
     tracks = montecarlo.window_tracks(release_case, short, [1, 2])
+    with pytest.raises(ValueError, match="needs the rail to at least"):
+        montecarlo.evaluate(release_case, None, [1, 2], long_window, tracks=tracks)
+    x0 = -long_window.margin_m
+    end = float(np.max(release_case.slippers.xi_m)) + long_window.vx_m_s * long_window.duration_s + 0.01
+    tight = track.synthesize(release_case.spectrum, end - x0, 0.05, [1, 2], x0_m=x0)
     with pytest.raises(jaxsled.SimulationError, match="ran past the end of its rail segment"):
-        montecarlo.evaluate(release_case, None, [1, 2], montecarlo.Window(duration_s=0.06, settle_s=0.01),
-                            tracks=tracks)
+        montecarlo.evaluate(release_case, None, [1, 2], long_window, tracks=tight)
 
 
 def test_evaluate_independent_of_devices_batch_and_order():

@@ -47,7 +47,43 @@ def _met(key, ours, paper):
     return abs(ours - paper) / paper <= tol
 
 
-def main(argv=None):
+def comparison_markdown(summary, n_tracks, seed_label, quick):
+    """comparison.md: each paper target against the summary's value, Table 2 of both passes, the Mach-5 ratios."""
+    lines = ["# jaxsled vs Dang et al. (2022): friction and wear", "",
+             "| quantity | jaxsled | paper | relative difference | criterion | met |", "|---|---|---|---|---|---|"]
+    for k, (paper, crit) in PAPER.items():
+        ours = summary.get(k)
+        rel = "" if ours is None else f"{(ours - paper) / paper:+.1%}"
+        val = "n/a" if ours is None else f"{ours:.5g}"
+        if k.endswith("_ensemble") and ours is not None:
+            val += f" +- {summary[k + '_se']:.3f}"
+        lines.append(f"| `{k}` | {val} | {paper:.5g} | {rel} | {crit} | {'yes' if _met(k, ours, paper) else 'no'} |")
+    for k, crit in (("wear_rate_rising_mach_0p5_to_2", "w(v) rising over Mach 0.5-2"),
+                    ("wear_rate_dip_mach_2_to_2p5", "w(v) falling over Mach 2-2.5 (strain-rate mechanism)"),
+                    ("wear_rate_rising_mach_2p5_to_5", "w(v) rising over Mach 2.5-5"),
+                    ("pitch_amplitude_grows_with_wear", "pitch amplitude growing with time under wear")):
+        lines.append(f"| `{k}` | {summary[k]} | true | | {crit} | {'yes' if summary[k] else 'no'} |")
+    lines += ["", "## Table 2, both passes", "", "| quantity | without F&W | with F&W | paper without | paper with |",
+              "|---|---|---|---|---|"]
+    for k, pw, pf in (("total_time_s", 9.475, 9.475), ("max_displacement_m", 6916, 6821),
+                      ("max_velocity_m_s", 1760, 1748), ("rms_ay_front_g_at_1700_linear_fit", 65.3, 78.4),
+                      ("max_abs_ay_front_g", None, 360), ("max_abs_pitch_deg", 0.04, None)):
+        v1, v2 = summary["pass1"][k], summary["pass2"][k]
+        fmt = lambda x: "n/a" if x is None else f"{x:.5g}"  # noqa: E731
+        lines.append(f"| `{k}` | {fmt(v1)} | {fmt(v2)} | {fmt(pw)} | {fmt(pf)} |")
+    dec = summary["mach5_windows"]["ratio_decomposition"]
+    lines.append(f"\nMach-5 windows ({n_tracks} seeds): ratio with / without friction and wear "
+                 f"{summary['rms_ratio_mach5_ensemble']:.3f}; the worn gap alone (mu = 0.2) "
+                 f"{dec['worn_gap_only'][0]:.3f} +- {dec['worn_gap_only'][1]:.3f}; mu(PV) alone (initial gap) "
+                 f"{dec['mu_pv_only'][0]:.3f} +- {dec['mu_pv_only'][1]:.3f}.")
+    if quick:
+        lines.append("\n_Quick run (first 1.2 s only): the targets are defined on the whole 9.475 s run._")
+    lines.append(f"\nTrack seed {seed_label}; scheme {summary['scheme']}; wall time {summary['wall_s']:.1f} s.\n")
+    return "\n".join(lines)
+
+
+def parse(argv=None):
+    """The job's flags, every one checked before any compile."""
     p = _cli.parser(__doc__, "out/friction_wear", quick=False)
     p.add_argument("--seed", type=int, default=None, help="track seed of the whole runs (default: the case file's)")
     p.add_argument("--quick", action="store_true", help="first 1.2 s only and 4 window tracks: a smoke test")
@@ -72,12 +108,17 @@ def main(argv=None):
     a.ensemble = (0 if a.quick else 8) if a.ensemble is None else a.ensemble
     if a.ensemble == 1 or a.ensemble < 0:
         p.error(f"--ensemble {a.ensemble}: expected 0 (none) or at least 2 seeds")
+    return a, samples
+
+
+def main(argv=None):
+    a, samples = parse(argv)
     _cli.start()
 
     import numpy as np
 
     import jaxsled
-    from jaxsled import analysis, plots, records, stats, wear, workflow
+    from jaxsled import analysis, plots, records, wear, workflow
     from jaxsled.dynamics import TH
     from jaxsled.friction import PVFriction
 
@@ -115,46 +156,11 @@ def main(argv=None):
         whole = dict(seeds=list(range(a.ensemble)), rms_fit_without_g=f[:, 0].tolist(), rms_fit_with_g=f[:, 1].tolist(),
                      ratio=ratio_whole)
 
-    centres1, pitch1, slope1 = analysis.pitch_amplitude_trend(ts1, ys1[:, TH])
-    centres2, pitch2, slope2 = analysis.pitch_amplitude_trend(ts2, ys2[:, TH])
-    v_centres = np.arange(100.0, 1800.0, 100.0)
-    rms1 = analysis.rms_by_speed(ts1, ys1, v_centres, 25.0)
-    rms2 = analysis.rms_by_speed(ts2, ys2, v_centres, 25.0)
-    rates = wr.rates_m_per_m
-    keys = ("total_time_s", "max_displacement_m", "max_velocity_m_s", "rms_ay_front_g_at_1700",
-            "rms_ay_front_g_at_1700_linear_fit", "max_abs_ay_front_g", "max_abs_pitch_deg",
-            "rms_nonzero_pressure_mach5_MPa", "max_abs_normal_force_front_N")
-    summary = dict(
-        wear_height_at_max_displacement_mm=float(wr.height_m[-1] * 1e3),
-        max_displacement_pass1_m=float(wr.s_grid_m[-1]),
-        wear_linearity_r2=wear.linearity_r2(wr.s_grid_m, wr.height_m),
-        wear_speeds_m_s=wr.speeds_m_s.tolist(),
-        wear_rates_um_per_m=(rates * 1e6).tolist(),
-        **wear.rate_shape(wr.speeds_m_s, rates, case.loads.sound_speed_m_s),
-        plastic_wave_speed_m_s=float(surrogate.plastic_wave_speed_m_s()),
-        pass1_inputs={k: np.asarray(v).tolist() for k, v in inp.items()},
-        friction_fit=res.friction_fit,
-        pass1={k: s1[k] for k in keys}, pass2={k: s2[k] for k in keys},
-        pitch_rms_slope_deg_per_s={"pass1": slope1, "pass2": slope2},
-        pitch_amplitude_grows_with_wear=bool(slope2 > 0 and slope2 > slope1),
-        rms_ratio_at_1700=s2["rms_ay_front_g_at_1700"] / s1["rms_ay_front_g_at_1700"],
-        rms_ratio_at_1700_linear_fit=s2["rms_ay_front_g_at_1700_linear_fit"] / s1["rms_ay_front_g_at_1700_linear_fit"],
-        mach5_windows=dict(**{k: v for k, v in m5.items() if k != "ratio"},
-                           **dict(zip(("mean_without_g", "se_without_g"), stats.mean_and_se(m5["rms_g_without"]))),
-                           **dict(zip(("mean_with_g", "se_with_g"), stats.mean_and_se(m5["rms_g_with"]))),
-                           per_seed_ratio_mean=float(np.mean(m5["rms_g_with"] / m5["rms_g_without"]))),
-        rms_ratio_mach5_ensemble=r_mean, rms_ratio_mach5_ensemble_se=r_se,
-        whole_run_ensemble=whole,
-        rms_ratio_at_1700_linear_fit_ensemble=None if whole is None else whole["ratio"][0],
-        rms_ratio_at_1700_linear_fit_ensemble_se=None if whole is None else whole["ratio"][1],
-        pass2_max_displacement_m=s2["max_displacement_m"], pass2_max_velocity_m_s=s2["max_velocity_m_s"],
-        pass2_rms_ay_front_g_at_1700_linear_fit=s2["rms_ay_front_g_at_1700_linear_fit"],
-        wall_s_parts=res.wall_s, t_end_s=t1, quick=a.quick, seed=a.seed, scheme=res.pass1.scheme,
-    )
-    for k in ("max_displacement_m", "max_velocity_m_s", "rms_ay_front_g_at_1700"):  # the issue's per-pass keys
-        summary[f"pass1_{k}"], summary[f"pass2_{k}"] = s1[k], s2[k]
+    summary = workflow.two_pass_summary(res, surrogate, m5, whole, t1, a.quick, a.seed, (s1, s2))
 
     log("[friction_wear] writing figures")
+    by_speed = summary["rms_ay_front_g_by_speed"]
+    rates = wr.rates_m_per_m
     ay1, ay2 = o1["ay_front_m_s2"], o2["ay_front_m_s2"]
     rail = np.asarray(case.track.height(wr.s_grid_m))
     figs = {
@@ -168,9 +174,10 @@ def main(argv=None):
                                         (ts2, ys2[:, TH], "with friction and wear")]),
         "fig23_ay_without.png": plots.fig23(ts1, ay1),
         "fig23_ay_with.png": plots.fig23(ts2, ay2),
-        "fig24_rms_vs_velocity.png": plots.fig24(v_centres, rms1, paper_point=[(1700.0, 65.3), (1700.0, 78.4)],
+        "fig24_rms_vs_velocity.png": plots.fig24(*(np.array(by_speed[k]) for k in ("speeds_m_s", "pass1_g")),
+                                                 paper_point=[(1700.0, 65.3), (1700.0, 78.4)],
                                                  label="without friction and wear",
-                                                 runs=[(rms2, "with friction and wear")]),
+                                                 runs=[(np.array(by_speed["pass2_g"]), "with friction and wear")]),
     }
     for name, fig in figs.items():
         fig.savefig(a.out / name, dpi=110)
@@ -180,37 +187,7 @@ def main(argv=None):
         a.case_folder, case.name, scheme=res.pass1.scheme, seeds=[seed_label], window_seeds=np.arange(1000, 1000 + n_tracks),
         ensemble_seeds=list(range(a.ensemble))))
 
-    lines = ["# jaxsled vs Dang et al. (2022): friction and wear", "",
-             "| quantity | jaxsled | paper | relative difference | criterion | met |", "|---|---|---|---|---|---|"]
-    for k, (paper, crit) in PAPER.items():
-        ours = summary.get(k)
-        rel = "" if ours is None else f"{(ours - paper) / paper:+.1%}"
-        val = "n/a" if ours is None else f"{ours:.5g}"
-        if k.endswith("_ensemble") and ours is not None:
-            val += f" +- {summary[k + '_se']:.3f}"
-        lines.append(f"| `{k}` | {val} | {paper:.5g} | {rel} | {crit} | {'yes' if _met(k, ours, paper) else 'no'} |")
-    for k, crit in (("wear_rate_rising_mach_0p5_to_2", "w(v) rising over Mach 0.5-2"),
-                    ("wear_rate_dip_mach_2_to_2p5", "w(v) falling over Mach 2-2.5 (strain-rate mechanism)"),
-                    ("wear_rate_rising_mach_2p5_to_5", "w(v) rising over Mach 2.5-5"),
-                    ("pitch_amplitude_grows_with_wear", "pitch amplitude growing with time under wear")):
-        lines.append(f"| `{k}` | {summary[k]} | true | | {crit} | {'yes' if summary[k] else 'no'} |")
-    lines += ["", "## Table 2, both passes", "", "| quantity | without F&W | with F&W | paper without | paper with |",
-              "|---|---|---|---|---|"]
-    for k, pw, pf in (("total_time_s", 9.475, 9.475), ("max_displacement_m", 6916, 6821),
-                      ("max_velocity_m_s", 1760, 1748), ("rms_ay_front_g_at_1700_linear_fit", 65.3, 78.4),
-                      ("max_abs_ay_front_g", None, 360), ("max_abs_pitch_deg", 0.04, None)):
-        v1, v2 = summary["pass1"][k], summary["pass2"][k]
-        fmt = lambda x: "n/a" if x is None else f"{x:.5g}"  # noqa: E731
-        lines.append(f"| `{k}` | {fmt(v1)} | {fmt(v2)} | {fmt(pw)} | {fmt(pf)} |")
-    dec = summary["mach5_windows"]["ratio_decomposition"]
-    lines.append(f"\nMach-5 windows ({n_tracks} seeds): ratio with / without friction and wear "
-                 f"{summary['rms_ratio_mach5_ensemble']:.3f}; the worn gap alone (mu = 0.2) "
-                 f"{dec['worn_gap_only'][0]:.3f} +- {dec['worn_gap_only'][1]:.3f}; mu(PV) alone (initial gap) "
-                 f"{dec['mu_pv_only'][0]:.3f} +- {dec['mu_pv_only'][1]:.3f}.")
-    if a.quick:
-        lines.append("\n_Quick run (first 1.2 s only): the targets are defined on the whole 9.475 s run._")
-    lines.append(f"\nTrack seed {seed_label}; scheme {res.pass1.scheme}; wall time {summary['wall_s']:.1f} s.\n")
-    md = "\n".join(lines)
+    md = comparison_markdown(summary, n_tracks, seed_label, a.quick)
     records.atomic_write_text(a.out / "comparison.md", md)
     print(md)
     log(f"[friction_wear] wrote {a.out}/ in {summary['wall_s']:.1f} s")

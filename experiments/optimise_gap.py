@@ -36,7 +36,8 @@ PAPER_OPTIMUM_MM = 1.9  # Dang et al. (2022), Fig. 25: the minimum of seven gaps
 OUTPUTS = ("optimise.json", "sweep.png", "iterations.png", "estimator_validation.png")
 
 
-def main(argv=None):
+def parse(argv=None):
+    """The job's flags, every one checked before any compile."""
     p = _cli.parser(__doc__, "out/optimise_gap", quick=False, quiet=True)
     p.add_argument("--tracks", type=int, default=None, help="track seeds in the sweep (default 64)")
     p.add_argument("--gaps", type=int, default=None, help="sweep gaps over 1.0-3.0 mm (default 9)")
@@ -93,13 +94,18 @@ def main(argv=None):
         p.error(f"--tracks {a.tracks}, --gaps {a.gaps}: expected at least 4 tracks and 3 gaps")
     if not 1.0 <= a.start_mm <= 3.0:
         p.error(f"--start-mm {a.start_mm}: expected a gap inside the design bounds 1.0-3.0 mm")
+    return a
+
+
+def main(argv=None):
+    a = parse(argv)
     _cli.start()
 
     import equinox as eqx
     import numpy as np
 
     import jaxsled
-    from jaxsled import design, montecarlo, plots, records, stats, store
+    from jaxsled import design, executor, gapstudy, montecarlo, plots, records, stats, store
 
     log = _cli.log_fn(a)
     wall0 = time.perf_counter()
@@ -115,121 +121,53 @@ def main(argv=None):
         from jaxsled import wear, workflow
 
         log("[optimise_gap] design after wear: pass 1 and the wear surrogate")
-        sur = wear.load_case_surrogate(a.case_folder)
-        profile, s_w, wr = workflow.wear_for_windows(case, sur, window.vx_m_s)  # h at the window's start
+        profile, s_w, wr = workflow.wear_for_windows(case, wear.load_case_surrogate(a.case_folder), window.vx_m_s)
         case = eqx.tree_at(lambda c: c.wear, case, profile)
         worn_at = dict(window_position_m=s_w, wear_height_mm=float(np.interp(s_w, wr.s_grid_m, wr.height_m) * 1e3))
         log(f"[optimise_gap]   window at s = {s_w:.0f} m, wear height there {worn_at['wear_height_mm']:.3f} mm")
-    n_gaps, n_tracks = a.gaps, a.tracks
-    seeds = np.arange(a.seed, a.seed + n_tracks)
+    seeds = np.arange(a.seed, a.seed + a.tracks)
     space = design.Space.build(a.params, case=case)
-    gaps_mm = np.linspace(1.0, 3.0, n_gaps)
+    gaps_mm = np.linspace(1.0, 3.0, a.gaps)
 
     # 1. sweep: every gap on the same tracks, in stored chunks of seeds
     t = time.perf_counter()
     with executor.open_executor(a.cluster) as ex:
-        scheme = montecarlo.default_scheme(case)  # a gap changes no time scale: one step for every design
-        chunks = executor.make_chunks(case, {"gap_m": gaps_mm * 1e-3}, seeds, window, scheme, a.chunk_tracks,
-                                      ex.platform())
-        log(f"[optimise_gap] sweep: {n_gaps} gaps x {n_tracks} tracks, window {window.duration_s} s at "
-            f"{window.vx_m_s} m/s, {len(chunks)} chunks on {ex!r}"
-            + (f" ({len(chunk_store)} stored chunks in {chunk_store.folder})" if a.resume else ""))
-        values = store.run_chunks(ex, chunk_store, chunks, progress=not a.quiet, label="sweep")
-    sweep = montecarlo.MCResult.of(values, seeds)
+        sweep, scheme, n_chunks = gapstudy.sweep(case, gaps_mm, seeds, window, ex, chunk_store, a.chunk_tracks,
+                                                 not a.quiet, log)
+        executor_name = repr(ex)
     sweep_wall = time.perf_counter() - t
     for g, m, s in zip(gaps_mm, sweep.mean_g, sweep.se_g):
         log(f"[optimise_gap]   gap {g:.2f} mm: {m:.2f} +- {s:.2f} g")
     sweep_min, _, sweep_ci = stats.curve_minimum(gaps_mm, sweep.values_g)
     sweep_windows = int(sweep.values_g.size)
 
-    # 2. the estimator against the sweep's central finite-difference slopes (per unit of u = (gap - 1 mm) / 2 mm)
-    _, fd_slope, fd_se = design.sweep_slopes(gaps_mm, sweep.values_g)
-    log(f"[optimise_gap] validating the {a.estimator} estimator at {n_gaps - 2} interior gaps")
-
-    def validate(val_seeds, val_tracks, note):
-        v = design.validate_estimator(a.estimator, case, gaps_mm[1:-1], fd_slope, fd_se, val_seeds, val_tracks,
-                                      window, note)
-        z = np.array(v["difference_in_combined_se"])
-        log(f"[optimise_gap]   {note}: within 1 (2) combined SE at {np.sum(z <= 1)} ({np.sum(z <= 2)})/{z.size} gaps, "
-            f"within the sum of the SEs at {round(v['agree_sum_se_fraction'] * z.size)}/{z.size}; largest "
-            f"{z.max():.2f} SE; {sum(v['fd_significant'])} significant FD slopes, signs "
-            f"{'agree' if v['sign_agrees_where_significant'] else 'DISAGREE'}")
-        return v
-
-    val_seeds = seeds + n_tracks  # independent tracks, then the sweep's own
-    tracks = montecarlo.window_tracks(case, window, seeds)
-    validation = validate(val_seeds, montecarlo.window_tracks(case, window, val_seeds), "independent tracks")
-    validation_common = validate(seeds, tracks, "the sweep's tracks")
-    eg, ese = np.array(validation["estimator_g_per_u"]), np.array(validation["estimator_se"])
-
-    # 3. optimiser: at most half the sweep's windows (a quarter of the random search's, with --random-search)
-    rs_tracks = 8
-    budget = (a.random_search * rs_tracks) // 4 if a.random_search else sweep_windows // 2
-    directions = 2 if a.estimator == "smoothed" else 1
-    per_sample = 2 * directions if a.estimator == "smoothed" else 2 * len(space.names)
-    opt_tracks = max(2, budget // (a.iterations * per_sample))
-    if a.random_search:
-        opt_tracks = rs_tracks
-        directions = max(1, budget // (a.iterations * 2 * opt_tracks)) if a.estimator == "smoothed" else 1
-    if a.random_search:  # one set of tracks, shared with the random designs it is compared with
-        opt_seeds = seeds[:opt_tracks] if opt_tracks <= n_tracks else np.arange(a.seed, a.seed + opt_tracks)
-    else:  # fresh tracks at every iteration
-        opt_seeds = np.arange(a.seed + 2 * n_tracks, a.seed + 2 * n_tracks + a.iterations * opt_tracks
-                              ).reshape(a.iterations, opt_tracks)
+    # 2. the estimator against the sweep's slopes; 3. the optimiser within its budget
+    log(f"[optimise_gap] validating the {a.estimator} estimator at {a.gaps - 2} interior gaps")
+    validation, validation_common = gapstudy.check_estimator(a.estimator, case, gaps_mm, sweep, window, log)
+    plan = gapstudy.optimiser_plan(sweep_windows, a.estimator, len(space.names), a.iterations, a.random_search,
+                                   a.seed, seeds)
     u0 = space.start(case, gap_m=a.start_mm * 1e-3)
-    log(f"[optimise_gap] optimiser: {a.estimator}, {a.iterations} iterations x {opt_tracks} tracks"
+    log(f"[optimise_gap] optimiser: {a.estimator}, {a.iterations} iterations x {plan['tracks']} tracks"
         + (" (the same at every iteration)" if a.random_search else " (fresh at every iteration)")
-        + (f" x {directions} directions" if a.estimator == "smoothed" else "")
-        + f" (budget {budget} windows), start " + ", ".join(f"{n} = {v:.4g}" for n, v in
-                                                             zip(space.names, np.asarray(space.to_si(u0)))))
+        + (f" x {plan['directions']} directions" if a.estimator == "smoothed" else "")
+        + f" (budget {plan['budget']} windows), start " + ", ".join(f"{n} = {v:.4g}" for n, v in
+                                                                   zip(space.names, np.asarray(space.to_si(u0)))))
     t = time.perf_counter()
-    estimator = design.Smoothed(sigma=0.2, directions=directions) if a.estimator == "smoothed" else a.estimator
-    history = design.optimise(case, space, u0, opt_seeds, estimator=estimator, iterations=a.iterations,
+    estimator = design.Smoothed(sigma=0.2, directions=plan["directions"]) if a.estimator == "smoothed" else a.estimator
+    history = design.optimise(case, space, u0, plan["seeds"], estimator=estimator, iterations=a.iterations,
                               window=window, log=log)
     opt_wall = time.perf_counter() - t
     opt_windows = int(sum(h.get("windows", 0) for h in history))
-    if opt_windows > budget:
-        log(f"[optimise_gap] note: {opt_windows} windows exceed the budget of {budget} (at least 2 tracks and one "
-            "estimate per iteration); raise --tracks or --random-search, or lower --iterations")
-    gap_names = [n for n in space.names if design.split_name(n)[0] == "gap_m"]
-    gaps_path = (np.array([np.mean([h["design"][n] for n in gap_names]) * 1e3 for h in history])
-                 if gap_names else None)  # the common gap, or the mean of per-slipper gaps
-    tail = gaps_path[len(gaps_path) // 2:] if gaps_path is not None else None
-    optimum = float(tail.mean()) if tail is not None else None
-    optimum_ci = (float(np.percentile(tail, 5)), float(np.percentile(tail, 95))) if tail is not None else None
-
-    final_u = np.array(history[-1]["u"])
+    if opt_windows > plan["budget"]:
+        log(f"[optimise_gap] note: {opt_windows} windows exceed the budget of {plan['budget']} (at least 2 tracks and "
+            "one estimate per iteration); raise --tracks or --random-search, or lower --iterations")
+    gaps_path, optimum, optimum_ci = gapstudy.optimum(history, space)
     comparison = None
     if a.random_search:
-        log(f"[optimise_gap] random search: {a.random_search} designs x {len(opt_seeds)} tracks (the optimiser's)")
-        rs_u = np.random.default_rng(a.seed).uniform(size=(a.random_search, len(space.names)))
-        rs = montecarlo.evaluate(case, space.designs(np.vstack([rs_u, final_u])), opt_seeds, window)
-        best = int(np.argmin(rs.mean_g[:-1]))
-        final_j = float(rs.mean_g[-1])
-        comparison = dict(random_designs=a.random_search, tracks=len(opt_seeds),
-                          random_best_g=float(rs.mean_g[best]),
-                          random_best_design={k: np.asarray(v)[0].tolist()
-                                              for k, v in space.designs(rs_u[best:best + 1]).items()},
-                          optimiser_final_g=final_j, optimiser_final_se_g=float(rs.se_g[-1]),
-                          relative_to_random_best=(final_j - float(rs.mean_g[best])) / float(rs.mean_g[best]),
-                          random_windows=int(a.random_search * len(opt_seeds)), optimiser_windows=opt_windows,
-                          cost_ratio=opt_windows / (a.random_search * len(opt_seeds)))
-        log(f"[optimise_gap]   random best {rs.mean_g[best]:.2f} g, optimiser {final_j:.2f} g "
-            f"({comparison['relative_to_random_best']:+.1%}) at {comparison['cost_ratio']:.2f} of the cost")
-        # the best of N noisy estimates is biased low (winner's curse): re-score both on fresh tracks,
-        # enough of them that the paired difference resolves the 1 % target (its SE about 0.7 %)
-        n_fresh = 16 * n_tracks
-        fresh_seeds = np.arange(a.seed + 10_000, a.seed + 10_000 + n_fresh)
-        fresh = montecarlo.evaluate(case, space.designs(np.vstack([rs_u[best], final_u])), fresh_seeds, window)
-        diff = fresh.values_g[1] - fresh.values_g[0]
-        comparison.update(fresh_tracks=int(n_fresh), fresh_random_best_g=float(fresh.mean_g[0]),
-                          fresh_random_best_se_g=float(fresh.se_g[0]), fresh_optimiser_g=float(fresh.mean_g[1]),
-                          fresh_optimiser_se_g=float(fresh.se_g[1]), fresh_difference_g=float(diff.mean()),
-                          fresh_difference_se_g=float(diff.std(ddof=1) / np.sqrt(diff.size)),
-                          fresh_relative=float(diff.mean() / fresh.mean_g[0]))
-        log(f"[optimise_gap]   on {n_fresh} fresh tracks: random best {fresh.mean_g[0]:.2f} +- {fresh.se_g[0]:.2f} g, "
-            f"optimiser {fresh.mean_g[1]:.2f} +- {fresh.se_g[1]:.2f} g ({comparison['fresh_relative']:+.1%} +- "
-            f"{comparison['fresh_difference_se_g'] / fresh.mean_g[0]:.1%}, paired)")
+        log(f"[optimise_gap] random search: {a.random_search} designs x {len(plan['seeds'])} tracks (the optimiser's)")
+        comparison = gapstudy.random_search(case, space, np.array(history[-1]["u"]), a.random_search, plan["seeds"],
+                                            window, a.seed, np.arange(a.seed + 10_000, a.seed + 10_000 + 16 * a.tracks),
+                                            opt_windows, log)
 
     result = dict(
         random_search=comparison, after_wear=worn_at,
@@ -243,7 +181,7 @@ def main(argv=None):
         optimiser_windows=opt_windows, sweep_windows=sweep_windows,
         optimiser_cost_over_sweep=opt_windows / sweep_windows,
         wall_s=None, sweep_wall_s=sweep_wall, optimiser_wall_s=opt_wall,
-        sweep_chunks=dict(chunk_tracks=a.chunk_tracks, chunks=len(chunks), executor=repr(ex), resumed=a.resume),
+        sweep_chunks=dict(chunk_tracks=a.chunk_tracks, chunks=n_chunks, executor=executor_name, resumed=a.resume),
         sweep=dict(gaps_mm=gaps_mm.tolist(), mean_g=sweep.mean_g.tolist(), se_g=sweep.se_g.tolist(),
                    seeds=seeds.tolist(), values_g=sweep.values_g.tolist()),
         validation=validation, validation_common_tracks=validation_common, history=history,
@@ -255,14 +193,16 @@ def main(argv=None):
         "sweep.png": plots.gap_sweep(gaps_mm, sweep.mean_g, sweep.se_g, sweep_min, sweep_ci, path_mm=gaps_path,
                                      path_g=[h.get("objective_g") for h in history], paper_mm=PAPER_OPTIMUM_MM),
         "iterations.png": plots.optimiser_history(history, space.names),
-        "estimator_validation.png": plots.estimator_validation(gaps_mm[1:-1], fd_slope, fd_se, eg, ese, a.estimator),
+        "estimator_validation.png": plots.estimator_validation(
+            gaps_mm[1:-1], *(np.array(validation[k]) for k in ("fd_slope_g_per_u", "fd_se", "estimator_g_per_u",
+                                                               "estimator_se")), a.estimator),
     }
     for name, fig in figs.items():
         fig.savefig(a.out / name, dpi=110)
     result["wall_s"] = time.perf_counter() - wall0
     records.write_json(a.out / "optimise.json", result, records.provenance(
-        a.case_folder, case.name, scheme=scheme, seeds=seeds, validation_seeds=val_seeds,
-        optimiser_seeds=opt_seeds))
+        a.case_folder, case.name, scheme=scheme, seeds=seeds, validation_seeds=seeds + seeds.size,
+        optimiser_seeds=plan["seeds"]))
     log(f"[optimise_gap] sweep minimum {sweep_min:.2f} mm (90 % CI {sweep_ci[0]:.2f}-{sweep_ci[1]:.2f}); "
         + (f"optimiser {optimum:.2f} mm ({'inside' if result['optimum_inside_sweep_ci'] else 'outside'} the CI) "
            if optimum is not None else "")

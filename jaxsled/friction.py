@@ -129,7 +129,11 @@ def fit_pv_friction(pv_MPa_m_s, mu, iterations=200):
     cost = np.sum((r - y) ** 2)
     for _ in range(iterations):
         jtj, g = jac.T @ jac, jac.T @ (r - y)
-        step = np.linalg.lstsq(jtj + lam * np.diag(np.diag(jtj) + 1e-30), -g, rcond=None)[0]  # singular: a flat mu
+        a = jtj + lam * np.diag(np.diag(jtj) + 1e-30)
+        try:
+            step = np.linalg.solve(a, -g)
+        except np.linalg.LinAlgError:  # a singular system (e.g. one exponential fits exactly): least squares
+            step = np.linalg.lstsq(a, -g, rcond=None)[0]
         r_new, jac_new = model(p + step)
         cost_new = np.sum((r_new - y) ** 2)
         if cost_new < cost:

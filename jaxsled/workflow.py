@@ -212,3 +212,58 @@ def whole_run_wear_ratio(cases, surrogate, mu_samples=None, t1_s=None, scheme=No
             f"without, {fits[-1][1]:.1f} g with; {time.perf_counter() - t0:.1f} s")
     f = np.array(fits)
     return f, stats.ratio_of_means(f[:, 1], f[:, 0])
+
+
+def two_pass_summary(res, surrogate, m5, whole, t1_s, quick=False, seed=None, summaries=None):
+    """The JSON summary of a two-pass run (Fig. 10): the wear (height, linearity, rates and their shape
+    over Mach), both passes' Table 2 quantities, the pitch amplitude's trend, the RMS by speed (Fig. 24),
+    the ratios with / without wear at 1700 m/s, in the Mach-5 windows (`mach5_wear_ratios`: m5) and
+    over whole runs (`whole_run_wear_ratio`: whole, or None). summaries: the passes' `analysis.summarise`
+    (s1, s2), if already computed."""
+    from .dynamics import TH
+
+    s1, s2 = summaries or (analysis.summarise(res.pass1, res.case1)[0], analysis.summarise(res.pass2, res.case2)[0])
+    wr, inp = res.wear, res.inputs
+    ts1, ys1 = np.asarray(res.pass1.ts), np.asarray(res.pass1.ys)
+    ts2, ys2 = np.asarray(res.pass2.ts), np.asarray(res.pass2.ys)
+    slope1 = analysis.pitch_amplitude_trend(ts1, ys1[:, TH])[2]
+    slope2 = analysis.pitch_amplitude_trend(ts2, ys2[:, TH])[2]
+    v_centres = np.arange(100.0, 1800.0, 100.0)
+    rms1 = analysis.rms_by_speed(ts1, ys1, v_centres, 25.0)
+    rms2 = analysis.rms_by_speed(ts2, ys2, v_centres, 25.0)
+    keys = ("total_time_s", "max_displacement_m", "max_velocity_m_s", "rms_ay_front_g_at_1700",
+            "rms_ay_front_g_at_1700_linear_fit", "max_abs_ay_front_g", "max_abs_pitch_deg",
+            "rms_nonzero_pressure_mach5_MPa", "max_abs_normal_force_front_N")
+    out = dict(
+        wear_height_at_max_displacement_mm=float(wr.height_m[-1] * 1e3),
+        max_displacement_pass1_m=float(wr.s_grid_m[-1]),
+        wear_linearity_r2=wear.linearity_r2(wr.s_grid_m, wr.height_m),
+        wear_speeds_m_s=wr.speeds_m_s.tolist(),
+        wear_rates_um_per_m=(wr.rates_m_per_m * 1e6).tolist(),
+        **wear.rate_shape(wr.speeds_m_s, wr.rates_m_per_m, res.case1.loads.sound_speed_m_s),
+        plastic_wave_speed_m_s=float(surrogate.plastic_wave_speed_m_s()),
+        pass1_inputs={k: np.asarray(v).tolist() for k, v in inp.items()},
+        friction_fit=res.friction_fit,
+        pass1={k: s1[k] for k in keys}, pass2={k: s2[k] for k in keys},
+        pitch_rms_slope_deg_per_s={"pass1": slope1, "pass2": slope2},
+        pitch_amplitude_grows_with_wear=bool(slope2 > 0 and slope2 > slope1),
+        rms_ratio_at_1700=s2["rms_ay_front_g_at_1700"] / s1["rms_ay_front_g_at_1700"],
+        rms_ratio_at_1700_linear_fit=s2["rms_ay_front_g_at_1700_linear_fit"] / s1["rms_ay_front_g_at_1700_linear_fit"],
+        mach5_windows=dict(**{k: v for k, v in m5.items() if k != "ratio"},
+                           **dict(zip(("mean_without_g", "se_without_g"), stats.mean_and_se(m5["rms_g_without"]))),
+                           **dict(zip(("mean_with_g", "se_with_g"), stats.mean_and_se(m5["rms_g_with"]))),
+                           per_seed_ratio_mean=float(np.mean(m5["rms_g_with"] / m5["rms_g_without"]))),
+        rms_ratio_mach5_ensemble=m5["ratio"][0], rms_ratio_mach5_ensemble_se=m5["ratio"][1],
+        whole_run_ensemble=whole,
+        rms_ratio_at_1700_linear_fit_ensemble=None if whole is None else whole["ratio"][0],
+        rms_ratio_at_1700_linear_fit_ensemble_se=None if whole is None else whole["ratio"][1],
+        pass2_max_displacement_m=s2["max_displacement_m"], pass2_max_velocity_m_s=s2["max_velocity_m_s"],
+        pass2_rms_ay_front_g_at_1700_linear_fit=s2["rms_ay_front_g_at_1700_linear_fit"],
+        wall_s_parts=res.wall_s, t_end_s=t1_s, quick=quick, seed=seed, scheme=res.pass1.scheme,
+        rms_ay_front_g_by_speed=dict(speeds_m_s=v_centres.tolist(), half_width_m_s=25.0,
+                                     pass1_g=np.asarray(rms1).tolist(), pass2_g=np.asarray(rms2).tolist()),
+    )
+    for k in ("max_displacement_m", "max_velocity_m_s", "rms_ay_front_g_at_1700"):  # the issue's per-pass keys
+        out[f"pass1_{k}"], out[f"pass2_{k}"] = s1[k], s2[k]
+    return out
+

@@ -7,12 +7,13 @@ built-in case's Mach-5 window on batches of --batches track seeds: one call to c
 median of --repeats timed calls. With --dask-workers N (default: the allowed cores; 0: none, and
 none without the cluster extra) a fresh process with one device starts a Dask LocalCluster of N
 single-device worker processes and evaluates each batch as N chunks through `jaxsled.executor`
-(timed the same way; the first map compiles on every worker). Also records the largest difference
+(timed the same way; the first map compiles on every worker), then the largest batch in chunks of
+each --chunk-tracks size (the scaling curve in chunk size). Also records the largest difference
 of the per-window values against the first device count, in ulp, and the mean and SE of the
 largest batch on each.
 
     python -m experiments.benchmark_devices [--devices 1 2] [--dask-workers 2] [--batches 32 128] [--repeats 3]
-                                            [--out DIR]
+                                            [--chunk-tracks 8 16 32] [--out DIR]
 """
 
 from __future__ import annotations
@@ -52,8 +53,9 @@ def child(n_devices, batches, repeats, case_name):
     return dict(devices=len(jax.devices()), timings=out, values_g=values)
 
 
-def dask_child(n_workers, batches, repeats, case_name):
-    """Runs in a fresh one-device process: the batches as n_workers chunks on a LocalCluster of n_workers."""
+def dask_child(n_workers, batches, repeats, case_name, chunk_tracks=()):
+    """Runs in a fresh one-device process: the batches as n_workers chunks on a LocalCluster of n_workers,
+    then the largest batch in chunks of each of chunk_tracks seeds (the scaling curve in chunk size)."""
     import os
 
     os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=1 --xla_cpu_multi_thread_eigen=false"
@@ -65,22 +67,28 @@ def dask_child(n_workers, batches, repeats, case_name):
     jaxsled.enable_float64()
     case = jaxsled.load_case(case_name)
     w = montecarlo.Window()
-    out, values = {}, None
+    out, curve, values = {}, {}, None
     with executor.DaskExecutor(f"local:{n_workers}") as ex:
         platform = ex.platform()
-        for b in batches:
+
+        def timed(b, size):
             chunks = executor.make_chunks(case, None, np.arange(1000, 1000 + b), w, montecarlo.default_scheme(case),
-                                          -(-b // n_workers), platform)
+                                          size, platform)
 
             def run():
                 got = dict(ex.map_unordered(chunks))
                 return np.concatenate([got[i] for i in range(len(chunks))], axis=1)
 
             vals, first, steady, _ = _first_and_median(run, repeats)
-            out[str(b)] = dict(batch=b, first_call_s=first, steady_s=steady, windows_per_s=b / steady,
-                               chunks=len(chunks))
+            return vals, dict(batch=b, chunk_tracks=size, first_call_s=first, steady_s=steady,
+                              windows_per_s=b / steady, chunks=len(chunks))
+
+        for b in batches:
+            vals, out[str(b)] = timed(b, -(-b // n_workers))
             values = vals[0].tolist()
-    return dict(devices=f"dask local:{n_workers}", timings=out, values_g=values)
+        for size in chunk_tracks:
+            curve[str(size)] = timed(max(batches), size)[1]
+    return dict(devices=f"dask local:{n_workers}", timings=out, chunk_curve=curve, values_g=values)
 
 
 def main(argv=None):
@@ -90,6 +98,9 @@ def main(argv=None):
     p.add_argument("--repeats", type=int, default=3, help="timed calls after the compile call (median)")
     p.add_argument("--dask-workers", type=int, default=None, metavar="N",
                    help="Dask LocalCluster workers (default: the allowed cores; 0: no Dask run)")
+    p.add_argument("--chunk-tracks", type=int, nargs="*", default=[8, 16, 32], metavar="N",
+                   help="with Dask: the largest batch also in chunks of N seeds each (default 8 16 32; the batch "
+                        "split over the workers is the first point of the curve)")
     p.add_argument("--child", type=int, default=None, help=argparse_suppress())
     p.add_argument("--child-dask", type=int, default=None, help=argparse_suppress())
     a = p.parse_args(argv)
@@ -97,7 +108,7 @@ def main(argv=None):
         print("RESULT " + json.dumps(child(a.child, a.batches, a.repeats, a.case)))
         return None
     if a.child_dask is not None:
-        print("RESULT " + json.dumps(dask_child(a.child_dask, a.batches, a.repeats, a.case)))
+        print("RESULT " + json.dumps(dask_child(a.child_dask, a.batches, a.repeats, a.case, a.chunk_tracks)))
         return None
     _cli.check(p, a)
     import importlib.util
@@ -105,8 +116,9 @@ def main(argv=None):
     from jaxsled import runtime
 
     counts = a.devices or sorted({1, runtime.cores_allowed()})
-    if any(n < 1 for n in counts) or any(b < 1 for b in a.batches) or a.repeats < 1:
-        p.error(f"--devices {counts}, --batches {a.batches}, --repeats {a.repeats}: expected positive integers")
+    if any(n < 1 for n in counts) or any(b < 1 for b in a.batches) or a.repeats < 1 or any(c < 1 for c in a.chunk_tracks):
+        p.error(f"--devices {counts}, --batches {a.batches}, --repeats {a.repeats}, --chunk-tracks {a.chunk_tracks}: "
+                "expected positive integers")
     workers = a.dask_workers
     if workers is None:
         workers = runtime.cores_allowed() if importlib.util.find_spec("distributed") else 0
@@ -118,7 +130,7 @@ def main(argv=None):
                                                              if workers else [])
     for name, flag in jobs:
         cmd = [sys.executable, "-m", "experiments.benchmark_devices", *flag, "--case", a.case,
-               "--repeats", str(a.repeats), "--batches", *map(str, a.batches)]
+               "--repeats", str(a.repeats), "--batches", *map(str, a.batches), "--chunk-tracks", *map(str, a.chunk_tracks)]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise RuntimeError(f"benchmark_devices: the {name} process failed:\n{proc.stderr[-3000:]}")
@@ -126,6 +138,9 @@ def main(argv=None):
         for t in runs[name]["timings"].values():
             print(f"[benchmark_devices] {name} (devices or Dask workers), batch {t['batch']}: "
                   f"{t['windows_per_s']:.1f} windows/s (compile + first call {t['first_call_s']:.1f} s)", flush=True)
+        for t in runs[name].get("chunk_curve", {}).values():
+            print(f"[benchmark_devices] {name}, batch {t['batch']} in chunks of {t['chunk_tracks']} seeds "
+                  f"({t['chunks']} chunks): {t['windows_per_s']:.1f} windows/s", flush=True)
     import numpy as np
 
     _cli.start(devices=None)
@@ -139,6 +154,7 @@ def main(argv=None):
 
     means = {n: dict(zip(("mean_g", "se_g"), map(float, stats.mean_and_se(r["values_g"])))) for n, r in runs.items()}
     result = dict(runs={n: r["timings"] for n, r in runs.items()}, ulp_against_first=ulp,
+                  dask_chunk_curve={n: r["chunk_curve"] for n, r in runs.items() if "chunk_curve" in r},
                   largest_batch_mean=means,
                   speedup={n: {b: r["timings"][b]["windows_per_s"] / runs[first]["timings"][b]["windows_per_s"]
                                for b in r["timings"]} for n, r in runs.items()},

@@ -165,6 +165,7 @@ def main(argv=None):
     comparison = None
     if a.random_search:
         log(f"[optimise_gap] random search: {a.random_search} designs x {len(plan['seeds'])} tracks (the optimiser's)")
+        # re-scored on 16x the sweep's tracks, enough that the paired difference resolves the 1 % target (SE ~0.7 %)
         comparison = gapstudy.random_search(case, space, np.array(history[-1]["u"]), a.random_search, plan["seeds"],
                                             window, a.seed, np.arange(a.seed + 10_000, a.seed + 10_000 + 16 * a.tracks),
                                             opt_windows, log)

@@ -23,9 +23,12 @@ def main(argv=None):
     p.add_argument("--window-tracks", type=int, default=64)
     a = p.parse_args(argv)
     _cli.check(p, a)
+    from jaxsled.validate import GAP_PLAUSIBLE_M
+
+    lo_mm, hi_mm = (v * 1e3 for v in GAP_PLAUSIBLE_M)
     for g in a.gaps_mm:
-        if not 0.05 <= g <= 20.0:
-            p.error(f"--gaps-mm {g}: expected a gap in millimetres, 0.05-20 mm")
+        if not lo_mm <= g <= hi_mm:
+            p.error(f"--gaps-mm {g}: expected a gap in millimetres, {lo_mm:g}-{hi_mm:g} mm")
     if a.full_seeds < 2 or a.window_tracks < 2:
         p.error(f"--full-seeds {a.full_seeds}, --window-tracks {a.window_tracks}: expected at least 2 each")
     _cli.start()

@@ -406,6 +406,7 @@ def optimise(case, space, u0, seeds, estimator="finite_difference", iterations=1
     Smoothed(sigma, directions), Pathwise(horizon_s)) or one of ESTIMATORS by name. Returns a list of per-iteration records (the design in SI
     and unit coordinates, objective and its standard error [g], gradient and its standard error)."""
     estimator = estimator_from(estimator)
+    scheme = space.default_scheme(case) if scheme is None else scheme  # once: one step for every iteration
     if np.shape(u0) != (len(space.names),):
         raise ValueError(f"optimise: u0 has shape {np.shape(u0)}; expected ({len(space.names)},), one unit "
                          f"coordinate per design variable {space.names}")

@@ -232,10 +232,11 @@ def default_scheme(case, designs=None, spectra=None):
     """`solve.default_scheme` for a call over validated designs {field: (D,) or (D, n)} and spectra:
     the step follows the stiffest design and the shortest waves (a gap alone changes no time scale)."""
     variants = [eqx.tree_at(lambda c: c.spectrum, case, sp, is_leaf=lambda x: x is None) for sp in spectra or ()]
-    timed = {k: v for k, v in (designs or {}).items() if k != "gap_m"}
+    timed = {k: np.asarray(v) for k, v in (designs or {}).items() if k != "gap_m"}
     if timed:
-        rows = next(iter(timed.values())).shape[0]
-        variants += [apply_design(case, {k: v[i] for k, v in timed.items()}) for i in range(rows)]
+        rows = np.concatenate([v.reshape(v.shape[0], -1) for v in timed.values()], axis=1)
+        for i in np.unique(rows, axis=0, return_index=True)[1]:  # each distinct timed design once
+            variants.append(apply_design(case, {k: v[i] for k, v in timed.items()}))
     return solve.default_scheme(case, *variants)
 
 

@@ -150,9 +150,9 @@ def implicit(solver=None, rtol=1e-6, atol=1e-9, dtmax_s=2e-5):
 
 def time_scales_s(case, t_s=None, vx_m_s=1700.0, impact_speed_m_s=1.0):
     """The case's shortest time scales [s] at time t_s of the run (default: the Mach-5 window's start,
-    `montecarlo.Window().t_s`) and speed vx_m_s [m/s]: the front
-    slipper's contact (an undamped impact at impact_speed_m_s of the mass that hits the rail: the shoe
-    on a compliant mount, else the sled's effective mass at the slipper, 1 / (1/M + xi^2/I)), the
+    `montecarlo.Window().t_s`) and speed vx_m_s [m/s]: the shortest slipper contact (an undamped
+    impact at impact_speed_m_s of the mass that hits the rail: the shoe on a compliant mount, else the
+    sled's effective mass at the slipper, 1 / (1/M + xi^2/I); over every slipper's K, e and xi), the
     mount's period 2 pi sqrt(m / k) (None for rigid slippers), and the passage of the rail's shortest
     wave, lambda_min / vx. A fixed step should resolve the shortest with several steps."""
     from .contact import impact_duration_s
@@ -160,16 +160,18 @@ def time_scales_s(case, t_s=None, vx_m_s=1700.0, impact_speed_m_s=1.0):
 
     t_s = Window().t_s if t_s is None else t_s
     sl = case.slippers
-    K, e, xi = (float(np.asarray(a)[0]) for a in (sl.stiffness, sl.exponent, sl.xi_m))
+    K, e, xi = (np.broadcast_to(np.asarray(a, dtype=float), (sl.count,)) for a in (sl.stiffness, sl.exponent, sl.xi_m))
     if case.mount is not None:
-        m = float(case.mount.mass_kg)
-        mount = 2 * math.pi * math.sqrt(m / float(case.mount.stiffness_N_per_m))
+        m = np.full(sl.count, float(case.mount.mass_kg))
+        mount = 2 * math.pi * math.sqrt(float(case.mount.mass_kg) / float(case.mount.stiffness_N_per_m))
     else:
         mass, inertia = (float(v) for v in case.loads.mass_and_inertia(t_s))
         m, mount = 1.0 / (1.0 / mass + xi**2 / inertia), None
+    contact = [impact_duration_s(float(k), float(x), float(mj), impact_speed_m_s) for k, x, mj in zip(K, e, m)]
+    j = int(np.argmin(contact))
     wave = None if case.spectrum is None else float(case.spectrum.shortest_wavelength_m) / vx_m_s
-    return dict(contact_s=impact_duration_s(K, e, m, impact_speed_m_s), mount_s=mount, rail_wave_s=wave,
-                impact_mass_kg=m, impact_speed_m_s=impact_speed_m_s)
+    return dict(contact_s=contact[j], mount_s=mount, rail_wave_s=wave, impact_mass_kg=float(m[j]),
+                impact_speed_m_s=impact_speed_m_s)
 
 
 def derived_step_s(case, steps_per_scale=12, **scales_kw):

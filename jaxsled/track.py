@@ -351,9 +351,10 @@ def profile_from_samples(x_m, h_m, ds_m=None, detrend_profile=True, source="prof
         raise ValueError(f"{source}: position_m: a step of {steps[i]:g} m after index {i}, {steps[i] / med:.3g} times "
                          f"the median step {med:g} m; expected a uniformly sampled profile (resample it, or cut it "
                          "at the gap)")
+    detrended = detrend(x, h)
     if detrend_profile:
-        h = detrend(x, h)
-    rms = float(np.sqrt(np.mean(detrend(x, h) ** 2)))
+        h = detrended
+    rms = float(np.sqrt(np.mean(detrended**2)))
     if rms > 0.01:
         raise ValueError(f"{source}: height_m: RMS {rms:g} m after detrending; a rail irregularity above 10 mm RMS "
                          "is implausible: are the heights in mm? (expected metres)")

@@ -167,6 +167,9 @@ def test_default_scheme_follows_the_stiffest_variant(paper_case):
     stiff = montecarlo.apply_design(paper_case, {"stiffness": k * 100})
     got = montecarlo.default_scheme(paper_case, {"stiffness": np.array([k, k * 100])}).fixed_dt_s
     assert got == solve.derived_step_s(stiff) < dt
+    # the rear slipper alone made stiffer sets it too (every slipper's contact counts), each design once
+    rear = np.array([[k, k, k], [k, k, k * 100], [k, k, k * 100]])
+    assert montecarlo.default_scheme(paper_case, {"stiffness": rear}).fixed_dt_s == got
     # an optimisation's box: one step, its stiffest corner's, wherever the iterate is
     space = design.Space.build(("gap_m", "stiffness"), bounds={"stiffness": (k, k * 100)}, case=paper_case)
     assert space.default_scheme(paper_case).fixed_dt_s == got

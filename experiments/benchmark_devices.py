@@ -3,8 +3,9 @@ writes benchmark_devices.json.
 
 For each device count (--devices, default 1 and the allowed cores) a fresh process is started with
 that many XLA host devices (single-threaded XLA operations on each), and the evaluator runs the
-built-in case's Mach-5 window on batches of --batches track seeds: one call to compile, then the
-median of --repeats timed calls. With --dask-workers N (default: the allowed cores; 0: none, and
+built-in case's Mach-5 window on batches of --batches track seeds (each call from the seeds, the
+rails' synthesis included, as a Dask task does): one call to compile, then the median of
+--repeats timed calls. With --dask-workers N (default: the allowed cores; 0: none, and
 none without the cluster extra) a fresh process with one device starts a Dask LocalCluster of N
 single-device worker processes and evaluates each batch as N chunks through `jaxsled.executor`
 (timed the same way; the first map compiles on every worker), then the largest batch in chunks of
@@ -26,6 +27,22 @@ from experiments import _cli
 from experiments.benchmark import _first_and_median
 
 
+def seed_blocks():
+    """fresh_seeds(b): seeds 1000.. for the first call of each batch size, then new seeds at every call, so
+    that no call can reuse a result (Dask keeps a task's result under its key while a future holds it)."""
+    import itertools
+
+    import numpy as np
+
+    calls = {}
+
+    def fresh_seeds(b):
+        k = next(calls.setdefault(b, itertools.count()))
+        return np.arange(1000 + k * b, 1000 + (k + 1) * b)
+
+    return fresh_seeds
+
+
 def child(n_devices, batches, repeats, case_name):
     """Runs in the fresh process: {batch: {...}} timings and the values of the largest batch."""
     import os
@@ -41,14 +58,14 @@ def child(n_devices, batches, repeats, case_name):
     jaxsled.enable_float64()
     case = jaxsled.load_case(case_name)
     w = montecarlo.Window()
+    fresh_seeds = seed_blocks()
     out = {}
     values = None
     for b in batches:
-        seeds = np.arange(1000, 1000 + b)
-        tracks = montecarlo.window_tracks(case, w, seeds)
-        res, first, steady, _ = _first_and_median(lambda: montecarlo.evaluate(case, None, seeds, w, tracks=tracks),
-                                                  repeats)
-        out[str(b)] = dict(batch=b, first_call_s=first, steady_s=steady, windows_per_s=b / steady)
+        # from the seeds, rail synthesis included: the work each Dask task does
+        res, first, steady, walls = _first_and_median(lambda: montecarlo.evaluate(case, None, fresh_seeds(b), w),
+                                                      repeats)
+        out[str(b)] = dict(batch=b, first_call_s=first, steady_s=steady, walls_s=walls, windows_per_s=b / steady)
         values = res.values_g[0].tolist()
     return dict(devices=len(jax.devices()), timings=out, values_g=values)
 
@@ -67,21 +84,21 @@ def dask_child(n_workers, batches, repeats, case_name, chunk_tracks=()):
     jaxsled.enable_float64()
     case = jaxsled.load_case(case_name)
     w = montecarlo.Window()
+    fresh_seeds = seed_blocks()
     out, curve, values = {}, {}, None
     with executor.DaskExecutor(f"local:{n_workers}") as ex:
         platform = ex.platform()
 
         def timed(b, size):
-            chunks = executor.make_chunks(case, None, np.arange(1000, 1000 + b), w, montecarlo.default_scheme(case),
-                                          size, platform)
-
             def run():
+                chunks = executor.make_chunks(case, None, fresh_seeds(b), w, montecarlo.default_scheme(case), size,
+                                              platform)
                 got = dict(ex.map_unordered(chunks))
                 return np.concatenate([got[i] for i in range(len(chunks))], axis=1)
 
-            vals, first, steady, _ = _first_and_median(run, repeats)
-            return vals, dict(batch=b, chunk_tracks=size, first_call_s=first, steady_s=steady,
-                              windows_per_s=b / steady, chunks=len(chunks))
+            vals, first, steady, walls = _first_and_median(run, repeats)
+            return vals, dict(batch=b, chunk_tracks=size, first_call_s=first, steady_s=steady, walls_s=walls,
+                              windows_per_s=b / steady, chunks=-(-b // size))
 
         for b in batches:
             vals, out[str(b)] = timed(b, -(-b // n_workers))

@@ -12,7 +12,7 @@ unpickling it on a worker builds no JAX array.
 An executor maps chunks to their values, (D, S_chunk) arrays [g], yielded as they finish:
 `InProcess()` evaluates them here one after the other; `DaskExecutor("local:N")` starts a
 LocalCluster of N single-threaded worker processes that run with this process's XLA_FLAGS (so they
-compile the program this process would); `DaskExecutor("tcp://HOST:PORT")` joins a running
+compile the program this process would), each pinned to a core of its own where N fits the cores; `DaskExecutor("tcp://HOST:PORT")` joins a running
 scheduler, whose workers must all run one platform. `jaxsled.store.run_chunks` adds the result
 store and the progress bar. Dask is the optional extra `cluster` (pip install -e ".[cluster]").
 """
@@ -164,16 +164,24 @@ class DaskExecutor(AbstractExecutor):
     whose worker dies is rerun elsewhere under the same key, with the same result."""
 
     def __init__(self, address, connect_timeout_s=60.0):
+        import dask
         from dask.distributed import Client, LocalCluster
 
         kind, arg = check_address(address)
         self.address = address
         self.cluster = None
         if kind == "local":
-            # the workers compile the program this process would: its XLA_FLAGS (host devices, threads)
-            self.cluster = LocalCluster(n_workers=arg, threads_per_worker=1, processes=True, dashboard_address=None,
-                                        env={"XLA_FLAGS": os.environ.get("XLA_FLAGS", "")})
+            # the workers compile the program this process would: its XLA_FLAGS (host devices, threads);
+            # without the nanny's MALLOC_TRIM_THRESHOLD_=65536, which made glibc return memory at every
+            # call: 64 Mach-5 windows in 0.50 s with it, 0.43 s without (two processes pinned a core each)
+            with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+                self.cluster = LocalCluster(n_workers=arg, threads_per_worker=1, processes=True,
+                                            dashboard_address=None, env={"XLA_FLAGS": os.environ.get("XLA_FLAGS", "")})
             self.client = Client(self.cluster)
+            if runtime.can_pin() and arg <= runtime.cores_allowed():
+                # a core each (a worker the nanny restarts is pinned again): unpinned, the worker
+                # processes share the cores badly (runtime.pin_threads)
+                self.client.register_plugin(_pinning_plugin(sorted(os.sched_getaffinity(0))))
             self.client.wait_for_workers(arg, timeout=connect_timeout_s)
         else:
             self.client = Client(arg, timeout=connect_timeout_s)
@@ -194,7 +202,11 @@ class DaskExecutor(AbstractExecutor):
     def map_unordered(self, chunks):
         from dask.distributed import as_completed
 
-        cases, futures = self._submit(chunks)
+        # each task carries its whole chunk, case included (its pickle is 64 kB for dang2022, the
+        # whole-run rail left out): a task depending on one shared case task would be placed on the
+        # worker holding the case (Dask's data locality), which then ran nearly every chunk itself
+        futures = {self.client.submit(evaluate_chunk, c, key=f"jaxsled-chunk-{chunk_key(c)}", pure=True): i
+                   for i, c in enumerate(chunks)}
         done = 0
         try:
             for fut in as_completed(futures):
@@ -204,21 +216,7 @@ class DaskExecutor(AbstractExecutor):
             # cancel only what an interrupted map leaves running: cancelling finished tasks races with a
             # next map of the same chunks (the same keys), whose futures then come back cancelled
             if done < len(futures):
-                self.client.cancel(list(futures) + list(cases.values()))
-
-    def _submit(self, chunks):
-        """({case digest: future of the case}, {future of a chunk's values: its index})."""
-        cases, futures = {}, {}
-        for i, c in enumerate(chunks):
-            # the case travels once, as a task of its own (not scattered data): if the worker holding it
-            # dies, Dask recomputes it from the graph
-            d = digest(c.case)
-            if d not in cases:
-                cases[d] = self.client.submit(_same, c.case, key=f"jaxsled-case-{d[:32]}", pure=True)
-            bare = Chunk(None, c.designs, c.seeds, c.window, c.scheme, c.platform)
-            fut = self.client.submit(_evaluate_on, cases[d], bare, key=f"jaxsled-chunk-{chunk_key(c)}", pure=True)
-            futures[fut] = i
-        return cases, futures
+                self.client.cancel(list(futures))
 
     def close(self):
         self.client.close()
@@ -229,14 +227,17 @@ class DaskExecutor(AbstractExecutor):
         return f"DaskExecutor({self.address!r})"
 
 
-def _same(x):
-    return x
+def _pinning_plugin(cores):
+    """A Dask worker plugin that pins worker number i of a LocalCluster (its name) to cores[i]."""
+    from dask.distributed import WorkerPlugin
 
+    class PinToCore(WorkerPlugin):
+        name = "jaxsled-pin-to-core"
 
-def _evaluate_on(case, bare_chunk):
-    """The Dask task: evaluate_chunk of the chunk with its case (sent once, as the result of another task)."""
-    c = bare_chunk
-    return evaluate_chunk(Chunk(case, c.designs, c.seeds, c.window, c.scheme, c.platform))
+        def setup(self, worker):
+            runtime.pin_threads([cores[int(worker.name) % len(cores)]])
+
+    return PinToCore()
 
 
 def open_executor(cluster):

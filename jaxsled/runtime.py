@@ -63,6 +63,24 @@ def pin(n_cores=1):
     return sorted(keep)
 
 
+def pin_threads(cores):
+    """Restrict every thread of this process (and the threads they start later) to `cores`; Linux only.
+
+    Unlike `pin`, it applies after JAX has started: it pins each thread by its id (os.sched_setaffinity
+    on a pid pins one thread). For a worker process that shares the host with others (a Dask
+    LocalCluster): two unpinned one-device processes on this 2-core machine took 0.59-0.74 s for 64
+    Mach-5 windows each, pinned to a core each 0.43 s, alone 0.45 s."""
+    if not can_pin():
+        raise RuntimeError("jaxsled.runtime.pin_threads: this platform has no os.sched_setaffinity (Linux only)")
+    cores = set(cores)
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            os.sched_setaffinity(int(tid), cores)
+        except ProcessLookupError:  # a thread that ended since the listing
+            pass
+    return sorted(os.sched_getaffinity(0))
+
+
 def host_devices(n):
     """Ask XLA for n host (CPU) devices; returns the XLA_FLAGS in force."""
     if backend_started():

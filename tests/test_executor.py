@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import jaxsled
-from jaxsled import executor, montecarlo, solve, store
+from jaxsled import executor, montecarlo, runtime, solve, store
 
 W = montecarlo.Window(duration_s=0.005, settle_s=0.002)  # a few ms: cheap, and every chunk the same shape
 GAPS = {"gap_m": np.array([1.5e-3, 2.5e-3])}
@@ -181,6 +181,14 @@ def test_dask_local_cluster_matches_in_process(case, in_process, dask_local, tmp
     assert dask_local.platform() == executor.local_platform() and len(dask_local.worker_pids()) == 2
     values = store.run_chunks(dask_local, store.ResultStore(tmp_path), chunks_of(case), progress=False, label="sweep")
     assert np.array_equal(values, in_process)
+    assert_pinned_a_core_each(dask_local)
+
+
+def assert_pinned_a_core_each(ex):
+    """Where the cores allow it, each local worker runs on a core of its own (runtime.pin_threads)."""
+    if runtime.can_pin() and runtime.cores_allowed() >= 2:
+        cores = ex.client.run(os.sched_getaffinity, 0)
+        assert sorted(len(c) for c in cores.values()) == [1, 1] and len(set.union(*cores.values())) == 2, cores
 
 
 def test_dask_worker_killed_mid_sweep_gives_the_same_result(case, dask_local, tmp_path):
@@ -209,3 +217,4 @@ def test_dask_worker_killed_mid_sweep_gives_the_same_result(case, dask_local, tm
     killer.join()
     assert killed and killed[0] not in dask_local.worker_pids().values()
     assert np.array_equal(values, here)
+    assert_pinned_a_core_each(dask_local)  # the worker the nanny restarted too

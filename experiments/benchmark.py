@@ -6,7 +6,8 @@ windows per second for batches of 1, 32 and 128 Mach-5 windows (montecarlo.Windo
 centred on 1700 m/s, different track seeds) in one montecarlo.evaluate call split over the local
 devices (one XLA host device per allowed core, see experiments/_cli.py); and accuracy: the
 ensemble-mean RMS front a_y over --accuracy-seeds seeds with its standard error, against RK4 at
-dt = 1e-6 s on the same seeds; the wear surrogate's cost per speed point and for h(s) of a whole
+dt = 1e-6 s on the same seeds (a float32 row, `symplectic_euler_float32`, also against the same
+scheme in float64, paired, on --float32-seeds seeds; it has no whole run); the wear surrogate's cost per speed point and for h(s) of a whole
 run, and the two-pass workflow against one forward run; the Monte-Carlo evaluator
 (montecarlo.evaluate, 9 gaps x 32 tracks). Timings are medians of --repeats calls after a compile
 call. Runs whose projected cost exceeds --budget-s are skipped and recorded as such. Where the
@@ -24,7 +25,8 @@ import time
 
 from experiments import _cli
 
-SCHEMES = ("rk4", "symplectic_euler", "symplectic_euler_5us", "tsit5", "kvaerno3", "kvaerno5")
+SCHEMES = ("rk4", "symplectic_euler", "symplectic_euler_float32", "symplectic_euler_5us", "tsit5", "kvaerno3",
+           "kvaerno5")
 BATCHES = (1, 32, 128)
 ACCURACY_SEEDS = 32  # default; --accuracy-seeds takes one of BATCHES
 
@@ -37,6 +39,7 @@ def make_scheme(name, case):
     return {
         "rk4": lambda: solve.rk4(1e-5),
         "symplectic_euler": lambda: solve.default_scheme(case),  # the default: the case's derived step
+        "symplectic_euler_float32": lambda: solve.default_scheme(case, dtype="float32"),  # windows only
         "symplectic_euler_5us": lambda: solve.symplectic_euler(5e-6),  # the default before 0.2
         "tsit5": lambda: solve.adaptive(diffrax.Tsit5(), rtol=1e-6, atol=1e-9, dtmax_s=2e-5),
         "kvaerno3": lambda: solve.implicit(diffrax.Kvaerno3(), rtol=1e-6, atol=1e-9, dtmax_s=2e-5),
@@ -125,14 +128,30 @@ def full_run_pinned(case_name, repeats):
     return json.loads([x for x in proc.stdout.splitlines() if x.startswith("RESULT ")][-1][7:])
 
 
-def windows(case, scheme, batch, repeats=1):
-    """Mach-5 windows of `batch` track seeds in one montecarlo.evaluate call, split over the local devices."""
+def paired(rms, ref_rms):
+    """The ensemble means of per-seed values rms and ref_rms [g] (same seeds), their paired difference and
+    its SE, and the accuracy target: within 3 % and 2 paired SE."""
+    import numpy as np
+
+    d = rms - ref_rms
+    mean, ref_mean = float(rms.mean()), float(ref_rms.mean())
+    se_d = float(d.std(ddof=1) / np.sqrt(d.size))
+    return dict(seeds=int(d.size), mean_rms_g=mean, se_g=float(rms.std(ddof=1) / np.sqrt(d.size)),
+                reference_mean_rms_g=ref_mean, reference_se_g=float(ref_rms.std(ddof=1) / np.sqrt(d.size)),
+                relative_difference=(mean - ref_mean) / ref_mean, paired_difference_se_g=se_d,
+                difference_in_se=(mean - ref_mean) / se_d,
+                meets_target=bool(abs(mean - ref_mean) / ref_mean <= 0.03 and abs(mean - ref_mean) <= 2 * se_d))
+
+
+def windows(case, scheme, batch, repeats=1, first_seed=0):
+    """Mach-5 windows of `batch` track seeds from first_seed in one montecarlo.evaluate call, split over the
+    local devices."""
     import jax
     import numpy as np
 
     from jaxsled import montecarlo as mc
 
-    seeds = np.arange(batch)
+    seeds = np.arange(first_seed, first_seed + batch)
     w = mc.Window()
     tracks = mc.window_tracks(case, w, seeds)
     run = lambda: mc.evaluate(case, None, seeds, w, scheme, tracks).values_g[0]  # noqa: E731
@@ -169,16 +188,18 @@ def main(argv=None):
     p.add_argument("--accuracy-seeds", type=int, default=ACCURACY_SEEDS,
                    help="seeds of the accuracy comparison (default %(default)s); a number that is not one of the "
                         "window batches runs as an extra batch")
+    p.add_argument("--float32-seeds", type=int, default=1024,
+                   help="seeds of the float32 rows' paired comparison with float64 (default %(default)s)")
     a = p.parse_args(argv)
     _cli.check(p, a)
-    if a.repeats < 1 or a.accuracy_seeds < 2 or not a.budget_s > 0:
-        p.error(f"--repeats {a.repeats}, --accuracy-seeds {a.accuracy_seeds}, --budget-s {a.budget_s}: expected "
-                "repeats >= 1, at least 2 accuracy seeds and a budget > 0")
+    if a.repeats < 1 or a.accuracy_seeds < 2 or a.float32_seeds < 2 or not a.budget_s > 0:
+        p.error(f"--repeats {a.repeats}, --accuracy-seeds {a.accuracy_seeds}, --float32-seeds {a.float32_seeds}, "
+                f"--budget-s {a.budget_s}: expected repeats >= 1, at least 2 seeds for each comparison and a budget > 0")
     n_devices = _cli.start(a)  # one XLA host device per allowed core, single-threaded operations on each
     import numpy as np
 
     import jaxsled
-    from jaxsled import records
+    from jaxsled import records, solve
     from jaxsled.montecarlo import Window
 
     case = jaxsled.load_case(a.case_folder)
@@ -216,20 +237,20 @@ def main(argv=None):
         if rms32 is None:
             log(f"[benchmark]   accuracy batch of {a.accuracy_seeds} seeds")
             rms32 = np.array(windows(case, make_scheme(name, case), a.accuracy_seeds)[1])
-        if rms32 is not None:
-            d = rms32 - ref_rms
-            mean, ref_mean = float(rms32.mean()), float(ref_rms.mean())
-            se_d = float(d.std(ddof=1) / np.sqrt(d.size))
-            entry["accuracy"] = dict(seeds=int(d.size), mean_rms_g=mean, se_g=float(rms32.std(ddof=1) / np.sqrt(d.size)),
-                                     reference_mean_rms_g=ref_mean,
-                                     reference_se_g=float(ref_rms.std(ddof=1) / np.sqrt(d.size)),
-                                     relative_difference=(mean - ref_mean) / ref_mean, paired_difference_se_g=se_d,
-                                     difference_in_se=(mean - ref_mean) / se_d,
-                                     meets_target=bool(abs(mean - ref_mean) / ref_mean <= 0.03
-                                                       and abs(mean - ref_mean) <= 2 * se_d))
+        entry["accuracy"] = paired(rms32, ref_rms)
+        scheme = make_scheme(name, case)
+        if scheme.dtype != "float64":  # against the same scheme in float64, paired, on --float32-seeds seeds
+            twin = solve.symplectic_euler(scheme.fixed_dt_s)
+            log(f"[benchmark]   against {twin.name} on {a.float32_seeds} seeds")
+            blocks = [(s0, min(1024, a.float32_seeds - s0)) for s0 in range(0, a.float32_seeds, 1024)]
+            got = [np.concatenate([np.array(windows(case, sch, n, first_seed=s0)[1]) for s0, n in blocks])
+                   for sch in (scheme, twin)]
+            entry["accuracy_against_float64"] = dict(scheme=twin.name, **paired(*got))
         one = entry["windows"][0]
         projected_full = 2 * one["steady_s"] * 9.475 / 0.2 * 1.2  # run twice: compile, then timed
-        if projected_full > a.budget_s:
+        if scheme.dtype != "float64":
+            entry["full_run"] = dict(skipped=f"{scheme.dtype} is for windows (simulate refuses it for whole runs)")
+        elif projected_full > a.budget_s:
             entry["full_run"] = dict(skipped=f"projected {projected_full:.0f} s > budget from the batch-1 window")
         else:
             log(f"[benchmark] {name}: whole paper run")

@@ -152,7 +152,8 @@ def window_rms(case, window, track, scheme, max_steps):
     i2 = ys[:, dynamics.AY2]
     off = ys[-1, dynamics.X] + jnp.max(c.slippers.xi_m) > track.x0_m + track.length_m
     code = jnp.where(off & (result._value == 0), OFF_SEGMENT, result._value)
-    return jnp.sqrt((i2[1] - i2[0]) / (window.duration_s - window.settle_s)), code
+    rms = jnp.sqrt((i2[1] - i2[0]) / (window.duration_s - window.settle_s))
+    return rms.astype(jnp.float64), code  # a float32 scheme's value, exactly, in float64
 
 
 def _diagnostic_outputs(t, y, case):

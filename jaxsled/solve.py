@@ -64,7 +64,7 @@ class RK4(AbstractFixedStep):
         return 4
 
     def advance(self, f, t0, t1, y0):
-        h = t1 - t0
+        h = (t1 - t0).astype(y0.dtype)
         k1 = f(t0, y0)
         k2 = f(t0 + 0.5 * h, y0 + 0.5 * h * k1)
         k3 = f(t0 + 0.5 * h, y0 + 0.5 * h * k2)
@@ -87,7 +87,7 @@ class SymplecticEuler(AbstractFixedStep):
         return 1
 
     def advance(self, f, t0, t1, y0):
-        dt = t1 - t0
+        dt = (t1 - t0).astype(y0.dtype)
         d = f(t0, y0)
         pos, vel = slots(y0.shape[0]) if self.position_slots is None else (self.position_slots, self.velocity_slots)
         pos, vel = jnp.array(pos), jnp.array(vel)
@@ -96,7 +96,11 @@ class SymplecticEuler(AbstractFixedStep):
 
 
 class Scheme(eqx.Module):
-    """A solver, its step-size controller, the first step dt0_s [s] and a name for reports."""
+    """A solver, its step-size controller, the first step dt0_s [s], a name for reports, and the
+    precision of the state and the case's arrays during the solve, `dtype`: "float64" (the default),
+    or "float32" for fixed-step Monte-Carlo windows on accelerators (the times stay float64; a
+    window's positions are window-local, within a few hundred metres; whole runs refuse it: see
+    `simulate`). Its accuracy on the ensemble statistic: docs/results.md, "float32 windows"."""
 
     solver: diffrax.AbstractSolver
     controller: diffrax.AbstractStepSizeController
@@ -104,8 +108,14 @@ class Scheme(eqx.Module):
     name: str = eqx.field(static=True)
     fixed_dt_s: float | None = eqx.field(static=True, default=None)
     dtmax_s: float | None = eqx.field(static=True, default=None)
+    dtype: str = eqx.field(static=True, default="float64")
 
     def __check_init__(self):
+        if self.dtype not in ("float64", "float32"):
+            raise ValueError(f"scheme {self.name}: dtype = {self.dtype!r}; expected 'float64' or 'float32'")
+        if self.dtype == "float32" and self.fixed_dt_s is None:
+            raise ValueError(f"scheme {self.name}: dtype = 'float32' with an adaptive controller; expected a "
+                             "fixed-step scheme (error tolerances near float32's resolution would steer the step)")
         for k in ("fixed_dt_s", "dtmax_s", "dt0_s"):
             v = getattr(self, k)
             if v is not None and not isinstance(v, jax.core.Tracer) and not (math.isfinite(v) and 0 < v < 1e-2):
@@ -122,14 +132,20 @@ class Scheme(eqx.Module):
         return int(math.ceil(4 * duration_s / self.dtmax_s)) + 1000
 
 
-def rk4(dt_s=1e-5):
-    """Fixed-step classical RK4 at dt_s [s]."""
-    return Scheme(RK4(), diffrax.ConstantStepSize(), dt_s, f"rk4(dt={dt_s:g})", fixed_dt_s=dt_s)
+def _fixed(solver, name, dt_s, dtype):
+    label = f"{name}(dt={dt_s:g})" if dtype == "float64" else f"{name}(dt={dt_s:g},{dtype})"
+    return Scheme(solver, diffrax.ConstantStepSize(), dt_s, label, fixed_dt_s=dt_s, dtype=dtype)
 
 
-def symplectic_euler(dt_s):
-    """Fixed-step semi-implicit Euler at dt_s [s] (`default_scheme(case)` picks dt_s from the case)."""
-    return Scheme(SymplecticEuler(), diffrax.ConstantStepSize(), dt_s, f"symplectic_euler(dt={dt_s:g})", fixed_dt_s=dt_s)
+def rk4(dt_s=1e-5, dtype="float64"):
+    """Fixed-step classical RK4 at dt_s [s], in dtype ("float64", or "float32" for windows)."""
+    return _fixed(RK4(), "rk4", dt_s, dtype)
+
+
+def symplectic_euler(dt_s, dtype="float64"):
+    """Fixed-step semi-implicit Euler at dt_s [s] (`default_scheme(case)` picks dt_s from the case), in
+    dtype ("float64", or "float32" for windows)."""
+    return _fixed(SymplecticEuler(), "symplectic_euler", dt_s, dtype)
 
 
 def adaptive(solver=None, rtol=1e-6, atol=1e-9, dtmax_s=2e-5):
@@ -187,13 +203,13 @@ def derived_step_s(case, steps_per_scale=12, **scales_kw):
     return float(f"{math.floor(dt / 10.0**exponent)}e{exponent}")
 
 
-def default_scheme(case, *variants):
+def default_scheme(case, *variants, dtype="float64"):
     """The package's default scheme: symplectic Euler at the smallest `derived_step_s` of the case and
     of any variants of it a call evaluates (designs or parameter points that change the contact or the
     mount), so that the step follows the stiffest of them. Symplectic Euler at the derived step met the
     accuracy target of `experiments.benchmark` (ensemble-mean Mach-5 RMS within 3 % and 2 standard
     errors of RK4 at dt = 1e-6 s, 1024 seeds) at 3.4x the windows/s of 5e-6 s; docs/results.md."""
-    return symplectic_euler(min(derived_step_s(c) for c in (case, *variants)))
+    return symplectic_euler(min(derived_step_s(c) for c in (case, *variants)), dtype)
 
 
 class Solution(eqx.Module):
@@ -244,9 +260,26 @@ def progress_meter():
     return diffrax.TqdmProgressMeter(refresh_steps=20_000)
 
 
+def in_dtype(tree, dtype):
+    """The tree with its floating-point arrays in dtype (other leaves as they are)."""
+    return jax.tree.map(lambda a: a.astype(dtype) if eqx.is_array(a) and jnp.issubdtype(a.dtype, jnp.floating)
+                        else a, tree)
+
+
+def _vector_field_float32(t, y, case):
+    return dynamics.vector_field(t.astype(jnp.float32), y, case)
+
+
 def solve(case, y0, t0_s, t1_s, scheme, save, max_steps, adjoint=None, progress=False):
-    """The pure, traceable solve: returns (ts, ys, result, num_steps). Vmappable over case and y0."""
-    term = diffrax.ODETerm(dynamics.vector_field)
+    """The pure, traceable solve: returns (ts, ys, result, num_steps). Vmappable over case and y0.
+
+    With scheme.dtype "float32" the case and y0 are rounded to float32 and the vector field sees the
+    time in float32; diffrax keeps its times in float64 (so the steps land where they would)."""
+    if scheme.dtype == "float32":
+        case, y0 = in_dtype((case, y0), jnp.float32)
+        term = diffrax.ODETerm(_vector_field_float32)
+    else:
+        term = diffrax.ODETerm(dynamics.vector_field)
     sol = diffrax.diffeqsolve(
         term, scheme.solver, t0_s, t1_s, scheme.dt0_s, y0, args=case, saveat=save.saveat(t0_s, t1_s),
         stepsize_controller=scheme.controller, max_steps=max_steps, throw=False,
@@ -306,6 +339,10 @@ def simulate(case, t0_s=0.0, t1_s=None, y0=None, scheme=None, save=None, adjoint
     the scheme's bound for the span (`Scheme.max_steps`).
     """
     scheme = default_scheme(case) if scheme is None else scheme
+    if scheme.dtype != "float64":
+        raise ValueError(f"simulate: scheme {scheme.name} in {scheme.dtype}; expected float64 for a run from t0_s "
+                         "(a whole run's kilometres of position lose millimetres in float32); float32 is for "
+                         "Monte-Carlo windows (montecarlo.evaluate), whose positions are window-local")
     save = SaveSteps() if save is None else save
     t1_s = case.t_end_s if t1_s is None else t1_s
     if not (math.isfinite(t0_s) and math.isfinite(t1_s) and t1_s > t0_s):

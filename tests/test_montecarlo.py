@@ -149,3 +149,24 @@ def test_evaluate_independent_of_devices_batch_and_order():
     assert out.returncode == 0, out.stderr[-2000:]
     line = [x for x in out.stdout.splitlines() if x.startswith("RESULT")][0]
     assert line == "RESULT (2, 5) one_device=True calls_2_3=True reversed=True alone=True", line
+
+
+def test_float32_windows_agree_with_float64_over_a_few_milliseconds(paper_case):
+    """A float32 scheme computes in float32 (its values differ from float64's) and, over a 10 ms
+    window (before the chaotic dynamics separate the two), agrees to 1e-5 (measured: 1e-6)."""
+    w = montecarlo.Window(duration_s=0.01, settle_s=0.001)
+    got = {dt: montecarlo.evaluate(paper_case, None, np.arange(4), w, solve.default_scheme(paper_case, dtype=dt))
+           for dt in ("float64", "float32")}
+    v32, v64 = got["float32"].values_g, got["float64"].values_g
+    assert v32.dtype == np.float64 and np.all(v32 != v64)
+    np.testing.assert_allclose(v32, v64, rtol=1e-5)
+
+
+def test_float32_is_for_fixed_step_windows(paper_case):
+    with pytest.raises(ValueError, match="simulate: scheme symplectic_euler.*float32.*expected float64"):
+        solve.simulate(paper_case, 0.0, 0.01, scheme=solve.symplectic_euler(1e-5, dtype="float32"))
+    with pytest.raises(ValueError, match="dtype = 'float32' with an adaptive controller"):
+        solve.Scheme(solve.adaptive().solver, solve.adaptive().controller, 1e-6, "tsit5", dtmax_s=2e-5,
+                     dtype="float32")
+    with pytest.raises(ValueError, match="dtype = 'float16'; expected 'float64' or 'float32'"):
+        solve.symplectic_euler(1e-5, dtype="float16")

@@ -10,8 +10,9 @@ none without the cluster extra) a fresh process with one device starts a Dask Lo
 single-device worker processes and evaluates each batch as N chunks through `jaxsled.executor`
 (timed the same way; the first map compiles on every worker), then the largest batch in chunks of
 each --chunk-tracks size (the scaling curve in chunk size). Also records the largest difference
-of the per-window values against the first device count, in ulp, and the mean and SE of the
-largest batch on each.
+of the per-window values against the first device count, in ulp, the mean and SE of the
+largest batch on each, and the projected hours of a 10^6-window study on 1, 8 and 64 devices of the
+kind measured (`projection`: CPU host devices here, GPUs where the devices are GPUs).
 
     python -m experiments.benchmark_devices [--devices 1 2] [--dask-workers 2] [--batches 32 128] [--repeats 3]
                                             [--chunk-tracks 8 16 32] [--out DIR]
@@ -67,7 +68,7 @@ def child(n_devices, batches, repeats, case_name):
                                                       repeats)
         out[str(b)] = dict(batch=b, first_call_s=first, steady_s=steady, walls_s=walls, windows_per_s=b / steady)
         values = res.values_g[0].tolist()
-    return dict(devices=len(jax.devices()), timings=out, values_g=values)
+    return dict(devices=len(jax.devices()), platform=jax.devices()[0].platform, timings=out, values_g=values)
 
 
 def dask_child(n_workers, batches, repeats, case_name, chunk_tracks=()):
@@ -171,15 +172,37 @@ def main(argv=None):
 
     means = {n: dict(zip(("mean_g", "se_g"), map(float, stats.mean_and_se(r["values_g"])))) for n, r in runs.items()}
     result = dict(runs={n: r["timings"] for n, r in runs.items()}, ulp_against_first=ulp,
+                  projection=projection(runs, counts, max(a.batches)),
                   dask_chunk_curve={n: r["chunk_curve"] for n, r in runs.items() if "chunk_curve" in r},
                   largest_batch_mean=means,
                   speedup={n: {b: r["timings"][b]["windows_per_s"] / runs[first]["timings"][b]["windows_per_s"]
                                for b in r["timings"]} for n, r in runs.items()},
                   machine=runtime.describe())
     records.write_json(a.out / "benchmark_devices.json", result, records.provenance(a.case_folder, a.case))
+    pr = result["projection"]
+    print(f"[benchmark_devices] a 10^6-window study, projected: "
+          + ", ".join(f"{k} {pr['platform']} device(s) {h:.2f} h" for k, h in pr["hours"].items())
+          + f" ({pr['windows_per_s_per_device']:.1f} windows/s per device, efficiency {pr['efficiency']:.2f} "
+          f"measured on {pr['efficiency_measured_on_devices']})", flush=True)
     print(f"[benchmark_devices] speedup over {first} device(s): {result['speedup']}; ulp: {ulp}; means: {means}; "
           f"wrote {a.out / 'benchmark_devices.json'}")
     return result
+
+
+def projection(runs, counts, batch, windows=1_000_000, devices=(1, 8, 64)):
+    """Hours for a study of `windows` Mach-5 windows on 1, 8 and 64 devices of the kind measured, from
+    the one-device rate at the largest batch and the parallel efficiency measured on the most
+    devices (speedup / devices, at most 1), assumed to hold at every larger count (stated as such)."""
+    one = runs[str(min(counts))]
+    rate = one["timings"][str(batch)]["windows_per_s"] / one["devices"]
+    most = max((r for n, r in runs.items() if not n.startswith("dask")), key=lambda r: r["devices"])
+    eff = most["timings"][str(batch)]["windows_per_s"] / (rate * most["devices"])
+    used = min(eff, 1.0)  # a speedup above linear is the timings' noise, not a gain to project
+    hours = {str(k): windows / (rate * k * (1.0 if k == 1 else used)) / 3600.0 for k in devices}
+    return dict(windows=windows, platform=one.get("platform"), batch=batch, windows_per_s_per_device=rate,
+                efficiency=eff, efficiency_measured_on_devices=most["devices"], hours=hours,
+                assumption="the one-device rate times the device count times the efficiency measured on "
+                           f"{most['devices']} device(s), at most 1; not measured beyond that count")
 
 
 def argparse_suppress():

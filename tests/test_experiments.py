@@ -169,3 +169,41 @@ def test_jaxsled_command_dispatches_to_the_jobs(tmp_path):
     assert typo.returncode == 2 and "unknown command 'optimse' (did you mean 'optimise'?)" in typo.stderr
     bad = subprocess.run([exe, "optimise", "--tracks", "1", "--out", str(tmp_path)], capture_output=True, text=True)
     assert bad.returncode == 2 and "jaxsled optimise: error: --tracks 1: expected at least 2" in bad.stderr
+
+
+def test_benchmark_devices_runs_and_projects(tmp_path):
+    """The devices benchmark in real processes (1 and 2 host devices, tiny batches): the same bits on
+    both, and the 10^6-window projection made from its own measurements."""
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "experiments.benchmark_devices", "--devices", "1", "2", "--dask-workers", "0",
+           "--batches", "4", "--repeats", "1", "--chunk-tracks", "--out", str(tmp_path)]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    got = json.loads((tmp_path / "benchmark_devices.json").read_text())
+    assert got["ulp_against_first"] == {"1": 0.0, "2": 0.0}
+    pr = got["projection"]
+    rate = got["runs"]["1"]["4"]["windows_per_s"]
+    assert pr["platform"] == "cpu" and pr["windows_per_s_per_device"] == pytest.approx(rate)
+    eff = min(pr["efficiency"], 1.0)
+    assert pr["hours"]["1"] == pytest.approx(1e6 / rate / 3600)
+    assert pr["hours"]["64"] == pytest.approx(pr["hours"]["1"] / (64 * eff))
+
+
+@pytest.mark.slow
+def test_benchmark_float32_row(tmp_path):
+    """The solver benchmark's float32 row in a real process (40 s here): compared with RK4 and, paired,
+    with the same scheme in float64; no whole run (simulate refuses float32)."""
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "experiments.benchmark", "--schemes", "symplectic_euler_float32", "--no-wear",
+           "--accuracy-seeds", "2", "--float32-seeds", "3", "--repeats", "1", "--out", str(tmp_path)]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    row = json.loads((tmp_path / "benchmark.json").read_text())["schemes"]["symplectic_euler_float32"]
+    assert "float32" in row["scheme"] and row["accuracy"]["seeds"] == 2
+    vs = row["accuracy_against_float64"]
+    assert vs["seeds"] == 3 and "float32" not in vs["scheme"] and vs["mean_rms_g"] != vs["reference_mean_rms_g"]
+    assert "skipped" in row["full_run"]

@@ -25,6 +25,8 @@ import warnings
 
 from experiments import _cli
 
+ENSEMBLE_BATCH = 8  # whole runs in one batched program: 0.4 GB of saved steps for dang2022
+
 
 def main(argv=None):
     p = _cli.parser(__doc__, "out/reproduce_paper", quick=False, scheme=True)
@@ -55,7 +57,7 @@ def main(argv=None):
     import numpy as np
 
     import jaxsled
-    from jaxsled import analysis, dynamics, plots, records, solve
+    from jaxsled import analysis, dynamics, plots, records, solve, track
 
     wall0 = time.perf_counter()
     seed_label = jaxsled.case.file_track_seed(a.case_folder) if a.seed is None else a.seed
@@ -86,21 +88,21 @@ def main(argv=None):
     ens_md = ""
     if a.ensemble:
         seeds = list(range(a.ensemble))
-        runs, rms_runs = [], []
-        for s in seeds:
-            t_run = time.perf_counter()
-            c = jaxsled.load_case(a.case_folder, seed=s)
-            if np.array_equal(c.track.heights_m, case.track.heights_m):  # the main run's rail: reuse it
-                runs.append(summary_run)
-                rms_runs.append(rms_g)
-            else:
-                sol_s = jaxsled.simulate(c, 0.0, t1, scheme=scheme)
-                runs.append(analysis.summarise(sol_s, c)[0])
-                rms_runs.append(analysis.rms_by_speed(sol_s.ts, sol_s.ys, v_centres, 25.0))
-                del sol_s
-            log(f"[reproduce_paper] ensemble seed {s} ({len(runs)}/{len(seeds)}): RMS a_y at 1700 m/s "
-                  f"{runs[-1]['rms_ay_front_g_at_1700_linear_fit']:.1f} g (fit), max pitch "
-                  f"{runs[-1]['max_abs_pitch_deg']:.4f} deg, {time.perf_counter() - t_run:.1f} s")
+        cases = {s: jaxsled.load_case(a.case_folder, seed=s) for s in seeds}
+        done = {s: (summary_run, rms_g) for s in seeds  # the main run's rail: reuse it
+                if np.array_equal(cases[s].track.heights_m, case.track.heights_m)}
+        fresh = [s for s in seeds if s not in done]
+        for i in range(0, len(fresh), ENSEMBLE_BATCH):
+            t_run, block = time.perf_counter(), fresh[i:i + ENSEMBLE_BATCH]
+            sols = solve.simulate_tracks(case, track.stack([cases[s].track for s in block]), 0.0, t1, scheme)
+            for s, sol_s in zip(block, sols):
+                done[s] = analysis.summarise(sol_s, cases[s])[0], analysis.rms_by_speed(sol_s.ts, sol_s.ys, v_centres, 25.0)
+            del sols
+            log(f"[reproduce_paper] ensemble: seeds {block[0]}-{block[-1]} in one batch, {time.perf_counter() - t_run:.1f} s")
+        runs, rms_runs = [done[s][0] for s in seeds], [done[s][1] for s in seeds]
+        for s, r in zip(seeds, runs):
+            log(f"[reproduce_paper] ensemble seed {s}: RMS a_y at 1700 m/s {r['rms_ay_front_g_at_1700_linear_fit']:.1f} g "
+                f"(fit), max pitch {r['max_abs_pitch_deg']:.4f} deg")
         stats = analysis.ensemble_statistics(runs, (*analysis.PAPER_TARGETS, "contact_sign_ratio_above_mach4"))
         summary["ensemble"] = dict(seeds=seeds, **{k: {q: (None if isinstance(x, float) and not math.isfinite(x) else x)
                                                             for q, x in st.items()} for k, st in stats.items()})

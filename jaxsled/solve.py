@@ -361,3 +361,45 @@ def simulate(case, t0_s=0.0, t1_s=None, y0=None, scheme=None, save=None, adjoint
         k = int(nsteps) + 1
         ts, ys = ts[:k], ys[:k]
     return Solution(ts, ys, nsteps, scheme.name)
+
+
+@eqx.filter_jit
+def _solve_tracks(case, tracks, t0, t1, scheme, n):
+    """(ts, ys, result, num_steps) of whole runs from rest at x = 0 on each rail of `tracks`, saving every step."""
+    def one(track):
+        c = eqx.tree_at(lambda c: c.track, case, track)
+        return solve(c, dynamics.rest_state(c), t0, t1, scheme, SaveSteps(), n)
+
+    return jax.vmap(one)(tracks)
+
+
+def simulate_tracks(case, tracks, t0_s=0.0, t1_s=None, scheme=None, devices=None):
+    """`simulate` of the case from rest at x = 0 on each rail of `tracks` (a TrackProfile whose arrays
+    have a leading axis, one entry per rail: `track.stack`), saving every step: one vmapped program,
+    split over the devices (`sharding.per_device`, two rails a device at least). Returns a list of
+    checked Solutions, one per rail.
+
+    A vmapped step costs less than a lone one (dang2022 on one pinned core: 4 whole runs in 2.0 s
+    batched, 1.25 s each alone). A run's bits do not depend on the rails beside it in the batch
+    (tests/test_dynamics.py), but they differ in the last bits from `simulate`'s lone program, and so,
+    chaotically, beyond a few milliseconds: compare their statistics, not their trajectories."""
+    from . import sharding
+
+    scheme = default_scheme(case) if scheme is None else scheme
+    if scheme.dtype != "float64":
+        raise ValueError(f"simulate_tracks: scheme {scheme.name} in {scheme.dtype}; expected float64 (see simulate)")
+    t1_s = case.t_end_s if t1_s is None else t1_s
+    if not (math.isfinite(t0_s) and math.isfinite(t1_s) and t1_s > t0_s):
+        raise ValueError(f"simulate_tracks: t0_s = {t0_s}, t1_s = {t1_s}; expected finite times with t1_s > t0_s")
+    n_rails = sharding.batch_size(tracks)
+    n = scheme.max_steps(t1_s - t0_s)
+    t0, t1 = jnp.asarray(t0_s, dtype=jnp.float64), jnp.asarray(t1_s, dtype=jnp.float64)
+    ts, ys, result, nsteps = sharding.per_device(lambda sh, tr: _solve_tracks(sh[0], tr, *sh[1:], n),
+                                                 (case, t0, t1, scheme), tracks, devices, min_share=2)
+    out = []
+    for i in range(n_rails):
+        c = eqx.tree_at(lambda c: c.track, case, jax.tree.map(lambda a: a[i], tracks))
+        check(ts[i], ys[i], jax.tree.map(lambda a: a[i], result), c, t1_s, what=f"simulate_tracks: rail {i}")
+        k = int(nsteps[i]) + 1
+        out.append(Solution(jnp.asarray(ts[i, :k]), jnp.asarray(ys[i, :k]), nsteps[i], scheme.name))
+    return out

@@ -143,3 +143,22 @@ def test_worn_gap_is_g0_plus_h():
     out = dynamics.outputs(0.0, state, case)
     xj = np.asarray(out["track_x_m"])
     assert np.allclose(np.asarray(out["gap_m"]), 1.9e-3 + 1e-6 * (xj + 50.0), rtol=1e-12)
+
+
+def test_batched_whole_runs_do_not_depend_on_their_batch(paper_case):
+    """simulate_tracks: a rail's run is the same bits beside any other rail, and over the first
+    4 ms (before the chaotic dynamics amplify last-bit differences) it follows the lone `simulate`."""
+    from jaxsled import track
+
+    rails = [jaxsled.load_case("dang2022", seed=s).track for s in (1, 2, 3)]
+    t1 = 0.03
+    a = solve.simulate_tracks(paper_case, track.stack(rails[:2]), 0.0, t1)
+    b = solve.simulate_tracks(paper_case, track.stack([rails[0], rails[2], rails[1]]), 0.0, t1)
+    assert np.array_equal(a[0].ys, b[0].ys) and np.array_equal(a[1].ys, b[2].ys)
+    assert not np.array_equal(a[0].ys, a[1].ys)
+    alone = solve.simulate(eqx.tree_at(lambda c: c.track, paper_case, rails[0]), 0.0, t1)
+    k = int(0.004 / 1.9e-5)
+    assert a[0].ys.shape == alone.ys.shape
+    np.testing.assert_allclose(a[0].ys[:k], alone.ys[:k], rtol=1e-9, atol=1e-12)
+    with pytest.raises(ValueError, match="track.stack: profiles of 2 different array shapes"):
+        track.stack([rails[0], jaxsled.track.flat_profile(10.0)])

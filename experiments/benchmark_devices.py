@@ -51,7 +51,6 @@ def child(n_devices, batches, repeats, case_name):
     os.environ["XLA_FLAGS"] = (f"--xla_force_host_platform_device_count={n_devices} "
                                "--xla_cpu_multi_thread_eigen=false")
     import jax
-    import numpy as np
 
     import jaxsled
     from jaxsled import montecarlo
@@ -180,7 +179,7 @@ def main(argv=None):
                   machine=runtime.describe())
     records.write_json(a.out / "benchmark_devices.json", result, records.provenance(a.case_folder, a.case))
     pr = result["projection"]
-    print(f"[benchmark_devices] a 10^6-window study, projected: "
+    print("[benchmark_devices] a 10^6-window study, projected: "
           + ", ".join(f"{k} {pr['platform']} device(s) {h:.2f} h" for k, h in pr["hours"].items())
           + f" ({pr['windows_per_s_per_device']:.1f} windows/s per device, efficiency {pr['efficiency']:.2f} "
           f"measured on {pr['efficiency_measured_on_devices']})", flush=True)

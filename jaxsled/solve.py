@@ -329,6 +329,19 @@ def bucket_steps(n):
     return 1 << max(int(n) - 1, 1).bit_length()
 
 
+def _run_settings(case, scheme, t0_s, t1_s, what):
+    """(scheme, t1_s) of a whole run, checked: the default scheme, t1_s = t_end_s by default, float64."""
+    scheme = default_scheme(case) if scheme is None else scheme
+    if scheme.dtype != "float64":
+        raise ValueError(f"{what}: scheme {scheme.name} in {scheme.dtype}; expected float64 for a run from t0_s "
+                         "(a whole run's kilometres of position lose millimetres in float32); float32 is for "
+                         "Monte-Carlo windows (montecarlo.evaluate), whose positions are window-local")
+    t1_s = case.t_end_s if t1_s is None else t1_s
+    if not (math.isfinite(t0_s) and math.isfinite(t1_s) and t1_s > t0_s):
+        raise ValueError(f"{what}: t0_s = {t0_s}, t1_s = {t1_s}; expected finite times with t1_s > t0_s")
+    return scheme, t1_s
+
+
 def simulate(case, t0_s=0.0, t1_s=None, y0=None, scheme=None, save=None, adjoint=None, progress=False,
              max_steps=None):
     """Integrate `case` from t0_s to t1_s [s] (default: t_end_s) and return a checked Solution.
@@ -338,15 +351,8 @@ def simulate(case, t0_s=0.0, t1_s=None, y0=None, scheme=None, save=None, adjoint
     progress=True shows a progress bar on stderr (`progress_meter`); max_steps defaults to
     the scheme's bound for the span (`Scheme.max_steps`).
     """
-    scheme = default_scheme(case) if scheme is None else scheme
-    if scheme.dtype != "float64":
-        raise ValueError(f"simulate: scheme {scheme.name} in {scheme.dtype}; expected float64 for a run from t0_s "
-                         "(a whole run's kilometres of position lose millimetres in float32); float32 is for "
-                         "Monte-Carlo windows (montecarlo.evaluate), whose positions are window-local")
+    scheme, t1_s = _run_settings(case, scheme, t0_s, t1_s, "simulate")
     save = SaveSteps() if save is None else save
-    t1_s = case.t_end_s if t1_s is None else t1_s
-    if not (math.isfinite(t0_s) and math.isfinite(t1_s) and t1_s > t0_s):
-        raise ValueError(f"simulate: t0_s = {t0_s}, t1_s = {t1_s}; expected finite times with t1_s > t0_s")
     y0 = dynamics.rest_state(case) if y0 is None else jnp.asarray(y0, dtype=jnp.float64)
     if y0.shape != (state_size(case),):
         raise ValueError(f"simulate: y0 has shape {y0.shape}; expected ({state_size(case)},)")
@@ -385,12 +391,7 @@ def simulate_tracks(case, tracks, t0_s=0.0, t1_s=None, scheme=None, devices=None
     chaotically, beyond a few milliseconds: compare their statistics, not their trajectories."""
     from . import sharding
 
-    scheme = default_scheme(case) if scheme is None else scheme
-    if scheme.dtype != "float64":
-        raise ValueError(f"simulate_tracks: scheme {scheme.name} in {scheme.dtype}; expected float64 (see simulate)")
-    t1_s = case.t_end_s if t1_s is None else t1_s
-    if not (math.isfinite(t0_s) and math.isfinite(t1_s) and t1_s > t0_s):
-        raise ValueError(f"simulate_tracks: t0_s = {t0_s}, t1_s = {t1_s}; expected finite times with t1_s > t0_s")
+    scheme, t1_s = _run_settings(case, scheme, t0_s, t1_s, "simulate_tracks")
     n_rails = sharding.batch_size(tracks)
     n = scheme.max_steps(t1_s - t0_s)
     t0, t1 = jnp.asarray(t0_s, dtype=jnp.float64), jnp.asarray(t1_s, dtype=jnp.float64)

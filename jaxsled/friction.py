@@ -152,4 +152,6 @@ def fit_pv_friction(pv_MPa_m_s, mu, iterations=200):
     resid = r - y
     report = dict(a1=float(a1), b1=float(b1), a2=float(a2), b2=float(b2), samples=int(x.size),
                   rms_residual=float(np.sqrt(np.mean(resid**2))), max_abs_residual=float(np.max(np.abs(resid))))
-    return PVFriction(float(a1), float(b1), float(a2), float(b2)), report
+    # arrays, not Python floats: traced, so that a pass 2 on each rail of an ensemble (its own fit)
+    # reuses one compiled program (floats are static to the jit and compiled it again for each fit)
+    return PVFriction(*(jnp.asarray(v, dtype=jnp.float64) for v in (a1, b1, a2, b2))), report

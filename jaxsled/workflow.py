@@ -18,7 +18,7 @@ from . import analysis, montecarlo, stats, wear
 from .case import WearProfile
 from .dynamics import VX, X
 from .friction import ConstantFriction, PVFriction, fit_pv_friction
-from .solve import Solution, simulate
+from .solve import Solution, bucket_steps, simulate
 
 
 def wear_speeds(sound_speed_m_s, machs=np.arange(1, 11) * 0.5):
@@ -80,8 +80,17 @@ class WearResult(eqx.Module):
 
     def profile(self, origin_m=0.0):
         """The WearProfile h(s) that pass 2 adds to the gap; origin_m moves s = origin_m to x = 0
-        (for a Mach-5 window, whose track segment starts at x = 0, placed at origin_m in the run)."""
-        return WearProfile.from_table(self.s_grid_m - origin_m, self.height_m)
+        (for a Mach-5 window, whose track segment starts at x = 0, placed at origin_m in the run).
+
+        The grid goes on past the run's end, at its step and with h held, to a power of two of points:
+        the same h(s) over the run, bit for bit, and its end value past it (to rounding, as the
+        table held it before), and one array shape for runs of
+        different lengths, so that pass 2 compiles once for every rail of an ensemble (it compiled
+        again for each, 1.6 s of a 3.2 s pass 2 on dang2022)."""
+        s, h = self.s_grid_m, self.height_m
+        extra = bucket_steps(s.size) - s.size
+        s = np.concatenate([s, s[-1] + (s[-1] - s[-2]) * np.arange(1, extra + 1)])
+        return WearProfile.from_table(s - origin_m, np.concatenate([h, np.full(extra, h[-1])]))
 
 
 def window_position(solution, speed_m_s):

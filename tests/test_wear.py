@@ -151,6 +151,24 @@ def test_worn_profile_placed_at_a_window():
     assert float(prof.height(10.0)) == pytest.approx(7e-5)
 
 
+def test_worn_profiles_of_runs_of_different_lengths_share_one_shape():
+    """h(s) of two runs of different lengths: one table shape (pass 2 compiles once for both), and
+    the unpadded table's heights: bit for bit over the run, the end value (to rounding) past it."""
+    from jaxsled import workflow
+    from jaxsled.case import WearProfile
+
+    def result(n):
+        s = np.arange(n, dtype=float)
+        return workflow.WearResult(np.array([1.0]), np.array([0.0]), s, np.ones(n), np.zeros(n), 1e-7 * s + 1e-5)
+
+    a, b = result(6930), result(6941)
+    assert a.profile().table.x.shape == b.profile().table.x.shape == (8192,)
+    plain = WearProfile.from_table(a.s_grid_m, a.height_m)
+    inside, past = np.array([0.0, 17.3, 4000.5, 6928.9, 6929.0]), np.array([6929.5, 7500.0, 1e5])
+    assert np.array_equal(np.asarray(a.profile().height(inside)), np.asarray(plain.height(inside)))
+    np.testing.assert_allclose(np.asarray(a.profile().height(past)), a.height_m[-1], rtol=1e-15)
+
+
 def test_wear_rates_refuse_nan_speed(surrogate):
     with pytest.raises(ValueError, match="speeds_m_s: value nan is not finite"):
         wear.wear_rates(surrogate, np.array([100.0, np.nan]), np.array([1e6, 1e6]), np.array([0.2, 0.2]))

@@ -57,7 +57,7 @@ def main(argv=None):
     import numpy as np
 
     import jaxsled
-    from jaxsled import analysis, dynamics, plots, records, solve, track
+    from jaxsled import analysis, dynamics, plots, records, solve
 
     wall0 = time.perf_counter()
     seed_label = jaxsled.case.file_track_seed(a.case_folder) if a.seed is None else a.seed
@@ -94,7 +94,7 @@ def main(argv=None):
         fresh = [s for s in seeds if s not in done]
         for i in range(0, len(fresh), ENSEMBLE_BATCH):
             t_run, block = time.perf_counter(), fresh[i:i + ENSEMBLE_BATCH]
-            sols = solve.simulate_tracks(case, track.stack([cases[s].track for s in block]), 0.0, t1, scheme)
+            sols = solve.simulate_many([cases[s] for s in block], 0.0, t1, scheme)
             for s, sol_s in zip(block, sols):
                 done[s] = analysis.summarise(sol_s, cases[s])[0], analysis.rms_by_speed(sol_s.ts, sol_s.ys, v_centres, 25.0)
             del sols

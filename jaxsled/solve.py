@@ -370,37 +370,54 @@ def simulate(case, t0_s=0.0, t1_s=None, y0=None, scheme=None, save=None, adjoint
 
 
 @eqx.filter_jit
-def _solve_tracks(case, tracks, t0, t1, scheme, n):
-    """(ts, ys, result, num_steps) of whole runs from rest at x = 0 on each rail of `tracks`, saving every step."""
-    def one(track):
-        c = eqx.tree_at(lambda c: c.track, case, track)
+def _solve_many(static, arrays, t0, t1, scheme, n):
+    """(ts, ys, result, num_steps) of whole runs from rest at x = 0 of each case (its arrays batched), saving every step."""
+    def one(arr):
+        c = eqx.combine(arr, static)
         return solve(c, dynamics.rest_state(c), t0, t1, scheme, SaveSteps(), n)
 
-    return jax.vmap(one)(tracks)
+    return jax.vmap(one)(arrays)
 
 
-def simulate_tracks(case, tracks, t0_s=0.0, t1_s=None, scheme=None, devices=None):
-    """`simulate` of the case from rest at x = 0 on each rail of `tracks` (a TrackProfile whose arrays
-    have a leading axis, one entry per rail: `track.stack`), saving every step: one vmapped program,
-    split over the devices (`sharding.per_device`, two rails a device at least). Returns a list of
-    checked Solutions, one per rail.
+def _as_arrays(case):
+    """The case with its Python-float leaves as float64 arrays (batched like the others)."""
+    return jax.tree.map(lambda x: jnp.asarray(x, dtype=jnp.float64) if isinstance(x, float) else x, case)
+
+
+def simulate_many(cases, t0_s=0.0, t1_s=None, scheme=None, devices=None):
+    """`simulate` of each case from rest at x = 0, saving every step: one vmapped program over the
+    cases, split over the devices (`sharding.per_device`, two cases a device at least). The cases must
+    share one structure and array shapes, as the same sled on different rails does (`load_case(name,
+    seed=s)`), or the passes 2 of the two-pass workflow, each with its own fit and wear. Returns a list
+    of checked Solutions, one per case; t1_s defaults to the first case's t_end_s.
 
     A vmapped step costs less than a lone one (dang2022 on one pinned core: 4 whole runs in 2.0 s
-    batched, 1.25 s each alone). A run's bits do not depend on the rails beside it in the batch
+    batched, 1.25 s each alone). A run's bits do not depend on the cases beside it in the batch
     (tests/test_dynamics.py), but they differ in the last bits from `simulate`'s lone program, and so,
     chaotically, beyond a few milliseconds: compare their statistics, not their trajectories."""
     from . import sharding
 
-    scheme, t1_s = _run_settings(case, scheme, t0_s, t1_s, "simulate_tracks")
-    n_rails = sharding.batch_size(tracks)
+    cases = [_as_arrays(c) for c in cases]
+    if not cases:
+        raise ValueError("simulate_many: no cases; expected at least one")
+    scheme, t1_s = _run_settings(cases[0], scheme, t0_s, t1_s, "simulate_many")
+    parts = [eqx.partition(c, eqx.is_array) for c in cases]
+    static = parts[0][1]
+    for i, (arr, st) in enumerate(parts[1:], 1):
+        shapes = [jax.tree.map(np.shape, a) for a in (parts[0][0], arr)]
+        if not eqx.tree_equal(st, static) or jax.tree.structure(shapes[0]) != jax.tree.structure(shapes[1]) \
+                or shapes[0] != shapes[1]:
+            raise ValueError(f"simulate_many: case {i} differs from case 0 in its structure, its static fields or "
+                             "the shape of an array (a rail or table of another length); expected one sled on "
+                             "rails and tables of one grid")
+    arrays = jax.tree.map(lambda *a: jnp.stack(a), *(arr for arr, _ in parts))
     n = scheme.max_steps(t1_s - t0_s)
     t0, t1 = jnp.asarray(t0_s, dtype=jnp.float64), jnp.asarray(t1_s, dtype=jnp.float64)
-    ts, ys, result, nsteps = sharding.per_device(lambda sh, tr: _solve_tracks(sh[0], tr, *sh[1:], n),
-                                                 (case, t0, t1, scheme), tracks, devices, min_share=2)
+    ts, ys, result, nsteps = sharding.per_device(lambda sh, arr: _solve_many(sh[0], arr, *sh[1:], n),
+                                                 (static, t0, t1, scheme), arrays, devices, min_share=2)
     out = []
-    for i in range(n_rails):
-        c = eqx.tree_at(lambda c: c.track, case, jax.tree.map(lambda a: a[i], tracks))
-        check(ts[i], ys[i], jax.tree.map(lambda a: a[i], result), c, t1_s, what=f"simulate_tracks: rail {i}")
+    for i, c in enumerate(cases):
+        check(ts[i], ys[i], jax.tree.map(lambda a: a[i], result), c, t1_s, what=f"simulate_many: case {i}")
         k = int(nsteps[i]) + 1
         out.append(Solution(jnp.asarray(ts[i, :k]), jnp.asarray(ys[i, :k]), nsteps[i], scheme.name))
     return out

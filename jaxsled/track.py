@@ -251,16 +251,6 @@ def profile_from_heights(heights_m, ds_m, x0_m=0.0):
     return TrackProfile(x0, ds, heights_m, hermite_coefficients(heights_m, ds_m))
 
 
-def stack(profiles):
-    """One batched TrackProfile from profiles of the same grid (a leading axis, one entry each); ValueError otherwise."""
-    profiles = list(profiles)
-    shapes = {tuple(np.shape(a) for a in jax.tree.leaves(p)) for p in profiles}
-    if len(shapes) != 1:
-        raise ValueError(f"track.stack: profiles of {len(shapes)} different array shapes; expected one grid for all "
-                         "(the same length_m and ds_m)")
-    return jax.tree.map(lambda *a: jnp.stack(a), *profiles)
-
-
 def flat_profile(length_m, ds_m=0.05, x0_m=0.0):
     """A perfectly smooth rail (zero heights) of length_m [m]."""
     n = int(math.ceil(length_m / ds_m)) + 1

@@ -18,7 +18,7 @@ from . import analysis, montecarlo, stats, wear
 from .case import WearProfile
 from .dynamics import VX, X
 from .friction import ConstantFriction, PVFriction, fit_pv_friction
-from .solve import Solution, bucket_steps, simulate
+from .solve import Solution, bucket_steps, simulate, simulate_many
 
 
 def wear_speeds(sound_speed_m_s, machs=np.arange(1, 11) * 0.5):
@@ -78,7 +78,7 @@ class WearResult(eqx.Module):
     rate_of_s_m_per_m: np.ndarray
     height_m: np.ndarray
 
-    def profile(self, origin_m=0.0):
+    def profile(self, origin_m=0.0, points=None):
         """The WearProfile h(s) that pass 2 adds to the gap; origin_m moves s = origin_m to x = 0
         (for a Mach-5 window, whose track segment starts at x = 0, placed at origin_m in the run).
 
@@ -86,9 +86,13 @@ class WearResult(eqx.Module):
         the same h(s) over the run, bit for bit, and its end value past it (to rounding, as the
         table held it before), and one array shape for runs of
         different lengths, so that pass 2 compiles once for every rail of an ensemble (it compiled
-        again for each, 1.6 s of a 3.2 s pass 2 on dang2022)."""
+        again for each, 1.6 s of a 3.2 s pass 2 on dang2022); points: that many instead, at least the
+        grid's (a batch of runs whose grids round to different powers of two)."""
         s, h = self.s_grid_m, self.height_m
-        extra = bucket_steps(s.size) - s.size
+        points = bucket_steps(s.size) if points is None else points
+        if points < s.size:
+            raise ValueError(f"WearResult.profile: points = {points}; expected at least the grid's {s.size}")
+        extra = points - s.size
         s = np.concatenate([s, s[-1] + (s[-1] - s[-2]) * np.arange(1, extra + 1)])
         return WearProfile.from_table(s - origin_m, np.concatenate([h, np.full(extra, h[-1])]))
 
@@ -100,11 +104,16 @@ def window_position(solution, speed_m_s):
     return float(ys[i, X] - ys[0, X])
 
 
+def pass_one_case(case):
+    """The pass-1 case: mu = 0.2, no wear."""
+    return eqx.tree_at(lambda c: (c.friction, c.wear), case, (ConstantFriction(0.2), WearProfile.none()))
+
+
 def pass_one(case, t1_s=None, scheme=None, progress=False):
     """Pass 1 of Fig. 10: the case with mu = 0.2 and no wear, run 0 -> t1_s (default t_end_s).
 
     Returns (the pass-1 case, its Solution, its pass_one_inputs at the ten wear speeds)."""
-    case1 = eqx.tree_at(lambda c: (c.friction, c.wear), case, (ConstantFriction(0.2), WearProfile.none()))
+    case1 = pass_one_case(case)
     sol1 = simulate(case1, 0.0, case.t_end_s if t1_s is None else t1_s, scheme=scheme, progress=progress)
     return case1, sol1, pass_one_inputs(sol1, case1, wear_speeds(case.loads.sound_speed_m_s))
 
@@ -143,14 +152,33 @@ class TwoPass(eqx.Module):
     wall_s: dict
 
 
-def run_two_pass(case, surrogate, mu_samples=None, t1_s=None, scheme=None, progress=False, log=print):
-    """Run Fig. 10: pass 1 (mu = 0.2, no wear), friction fit and wear, pass 2 (fitted mu(PV), worn gap).
+def fit_and_wear(case, sol1, inputs, surrogate, mu_samples=None, t1_s=None):
+    """Between the passes: mu(PV) fitted to mu_samples (default: Eq. 18 at pass 1's PV points) and the
+    wear from pass 1. Returns (the mu samples, the fit report, the WearResult, the friction law). A pass 1
+    too short to reach the wear speeds (the same PV at every point) has nothing to fit: Eq. 18 with
+    the paper's constants then, and the fit report's `note` says so."""
+    pv = inputs["pv_MPa_m_s"]
+    fit_samples = mu_samples is not None or np.ptp(pv) > 0  # not in a short pass 1: the same PV at every point
+    if mu_samples is None:
+        mu_samples = (pv, np.asarray(PVFriction().mu(pv, 1.0)))
+    if not fit_samples:
+        friction = PVFriction()
+        fit = dict(note=f"pass 1 (0 -> {t1_s} s) saw PV = {float(pv[0])} MPa m/s at every wear speed, nothing to "
+                        "fit: pass 2 uses Eq. 18 with the paper's constants", samples=int(pv.size), rms_residual=None)
+    else:
+        friction, fit = fit_pv_friction(*mu_samples)
+    return tuple(np.asarray(m) for m in mu_samples), fit, wear_from_pass_one(sol1, inputs, surrogate), friction
 
-    mu_samples: (PV [MPa m/s], mu) arrays to fit; by default Eq. 18 evaluated at pass 1's ten PV
-    points (the paper's friction FE model is not reproduced; the fit tool refits its samples). A
-    pass 1 too short to reach the wear speeds (the same PV at every point) has nothing to fit: pass 2
-    then uses Eq. 18 with the paper's constants, and the fit report's `note` says so.
-    """
+
+def pass_two_case(case, friction, wear_result, points=None):
+    """The pass-2 case: the fitted friction and the worn gap g0 + h(s) (`WearResult.profile`)."""
+    return eqx.tree_at(lambda c: (c.friction, c.wear), case, (friction, wear_result.profile(points=points)))
+
+
+def run_two_pass(case, surrogate, mu_samples=None, t1_s=None, scheme=None, progress=False, log=print):
+    """Run Fig. 10: pass 1 (mu = 0.2, no wear), friction fit and wear (`fit_and_wear`: mu_samples,
+    (PV [MPa m/s], mu) arrays to fit; by default Eq. 18 evaluated at pass 1's ten PV points, as the
+    paper's friction FE model is not reproduced), pass 2 (fitted mu(PV), worn gap)."""
     t1 = case.t_end_s if t1_s is None else t1_s
     walls = {}
     t0 = time.perf_counter()
@@ -158,26 +186,38 @@ def run_two_pass(case, surrogate, mu_samples=None, t1_s=None, scheme=None, progr
     case1, sol1, inputs = pass_one(case, t1, scheme, progress)
     walls["pass1_s"] = time.perf_counter() - t0  # includes the pass-1 statistics
     t0 = time.perf_counter()
-    pv = inputs["pv_MPa_m_s"]
-    fit_samples = mu_samples is not None or np.ptp(pv) > 0  # not in a short pass 1: the same PV at every point
-    if mu_samples is None:
-        mu_samples = (pv, np.asarray(PVFriction().mu(pv, 1.0)))
-    if not fit_samples:
-        friction = PVFriction()
-        fit = dict(note=f"pass 1 (0 -> {t1} s) saw PV = {float(pv[0])} MPa m/s at every wear speed, nothing to fit: "
-                        "pass 2 uses Eq. 18 with the paper's constants", samples=int(pv.size), rms_residual=None)
-    else:
-        friction, fit = fit_pv_friction(*mu_samples)
-    wr = wear_from_pass_one(sol1, inputs, surrogate)
+    mu_samples, fit, wr, friction = fit_and_wear(case, sol1, inputs, surrogate, mu_samples, t1)
     walls["wear_s"] = time.perf_counter() - t0
     said = fit["note"] if "note" in fit else f"fit, rms residual {fit['rms_residual']:.2e}"
     log(f"[two_pass] mu(PV): {said}; wear height at {wr.s_grid_m[-1]:.0f} m: {wr.height_m[-1] * 1e3:.4f} mm")
-    case2 = eqx.tree_at(lambda c: (c.friction, c.wear), case, (friction, wr.profile()))
+    case2 = pass_two_case(case, friction, wr)
     t0 = time.perf_counter()
     log("[two_pass] pass 2: fitted mu(PV), worn gap g0 + h(s)")
     sol2 = simulate(case2, 0.0, t1, scheme=scheme, progress=progress)
     walls["pass2_s"] = time.perf_counter() - t0
-    return TwoPass(sol1, sol2, case1, case2, inputs, tuple(np.asarray(m) for m in mu_samples), fit, wr, walls)
+    return TwoPass(sol1, sol2, case1, case2, inputs, mu_samples, fit, wr, walls)
+
+
+def run_two_pass_many(cases, surrogate, mu_samples=None, t1_s=None, scheme=None):
+    """`run_two_pass` of each case (one sled on several rails), each pass one batched program over the
+    cases (`solve.simulate_many`: the same statistics as lone runs, not the same bits). Returns a
+    list of TwoPass; their wall_s are the batch's, with its size."""
+    t1 = cases[0].t_end_s if t1_s is None else t1_s
+    t0 = time.perf_counter()
+    case1s = [pass_one_case(c) for c in cases]
+    sols1 = simulate_many(case1s, 0.0, t1, scheme)
+    inputs = [pass_one_inputs(sol, c, wear_speeds(c.loads.sound_speed_m_s)) for sol, c in zip(sols1, case1s)]
+    walls = dict(batch=len(cases), pass1_s=time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    between = [fit_and_wear(c, sol, inp, surrogate, mu_samples, t1) for c, sol, inp in zip(cases, sols1, inputs)]
+    points = max(bucket_steps(wr.s_grid_m.size) for _, _, wr, _ in between)  # one table shape for the batch
+    case2s = [pass_two_case(c, friction, wr, points) for c, (_, _, wr, friction) in zip(cases, between)]
+    walls["wear_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sols2 = simulate_many(case2s, 0.0, t1, scheme)
+    walls["pass2_s"] = time.perf_counter() - t0
+    return [TwoPass(s1, s2, c1, c2, inp, mu, fit, wr, walls)
+            for s1, s2, c1, c2, inp, (mu, fit, wr, _) in zip(sols1, sols2, case1s, case2s, inputs, between)]
 
 
 def mach5_wear_ratios(two_pass, seeds, window=None):
@@ -206,19 +246,26 @@ def mach5_wear_ratios(two_pass, seeds, window=None):
                                      "mu_pv_only": stats.ratio_of_means(mu_only, without)})
 
 
+ENSEMBLE_BATCH = 8  # two-pass runs in one batched program: 0.8 GB of saved steps for dang2022
+
+
 def whole_run_wear_ratio(cases, surrogate, mu_samples=None, t1_s=None, scheme=None, log=print):
     """The paper's statistic over rails: for each case (one per track seed), both passes as whole runs
     and the RMS at 1700 m/s on the line through the 800-1700 m/s windows. cases: (case, TwoPass or
-    None) pairs, a TwoPass already run being reused. Returns (per-run [without, with] [g], ratio of
-    means and its SE)."""
-    fits = []
-    for case, done in cases:
-        t0 = time.perf_counter()
-        r = done if done is not None else run_two_pass(case, surrogate, mu_samples, t1_s, scheme, log=lambda m: None)
-        fits.append([analysis.summarise(sol, c)[0]["rms_ay_front_g_at_1700_linear_fit"]
-                     for sol, c in ((r.pass1, r.case1), (r.pass2, r.case2))])
-        log(f"whole-run ensemble, run {len(fits)}/{len(cases)}: RMS a_y at 1700 m/s (line) {fits[-1][0]:.1f} g "
-            f"without, {fits[-1][1]:.1f} g with; {time.perf_counter() - t0:.1f} s")
+    None) pairs, a TwoPass already run being reused; the others run ENSEMBLE_BATCH at a time
+    (`run_two_pass_many`). Returns (per-run [without, with] [g], ratio of means and its SE)."""
+    done = {i: r for i, (_, r) in enumerate(cases) if r is not None}
+    fresh = [i for i in range(len(cases)) if i not in done]
+    for k in range(0, len(fresh), ENSEMBLE_BATCH):
+        t0, block = time.perf_counter(), fresh[k:k + ENSEMBLE_BATCH]
+        done.update(zip(block, run_two_pass_many([cases[i][0] for i in block], surrogate, mu_samples, t1_s, scheme)))
+        log(f"whole-run ensemble: runs {block[0] + 1}-{block[-1] + 1} of {len(cases)}, both passes batched, "
+            f"{time.perf_counter() - t0:.1f} s")
+    fits = [[analysis.summarise(sol, c)[0]["rms_ay_front_g_at_1700_linear_fit"]
+             for sol, c in ((done[i].pass1, done[i].case1), (done[i].pass2, done[i].case2))] for i in range(len(cases))]
+    for i, (without, with_fw) in enumerate(fits):
+        log(f"whole-run ensemble, run {i + 1}/{len(cases)}: RMS a_y at 1700 m/s (line) {without:.1f} g without, "
+            f"{with_fw:.1f} g with")
     f = np.array(fits)
     return f, stats.ratio_of_means(f[:, 1], f[:, 0])
 

@@ -146,19 +146,18 @@ def test_worn_gap_is_g0_plus_h():
 
 
 def test_batched_whole_runs_do_not_depend_on_their_batch(paper_case):
-    """simulate_tracks: a rail's run is the same bits beside any other rail, and over the first
-    4 ms (before the chaotic dynamics amplify last-bit differences) it follows the lone `simulate`."""
-    from jaxsled import track
-
-    rails = [jaxsled.load_case("dang2022", seed=s).track for s in (1, 2, 3)]
+    """simulate_many: a case's run is the same bits beside any other case, and over the first 4 ms
+    (before the chaotic dynamics amplify last-bit differences) it follows the lone `simulate`."""
+    cases = [jaxsled.load_case("dang2022", seed=s) for s in (1, 2, 3)]
     t1 = 0.03
-    a = solve.simulate_tracks(paper_case, track.stack(rails[:2]), 0.0, t1)
-    b = solve.simulate_tracks(paper_case, track.stack([rails[0], rails[2], rails[1]]), 0.0, t1)
+    a = solve.simulate_many(cases[:2], 0.0, t1)
+    b = solve.simulate_many([cases[0], cases[2], cases[1]], 0.0, t1)
     assert np.array_equal(a[0].ys, b[0].ys) and np.array_equal(a[1].ys, b[2].ys)
     assert not np.array_equal(a[0].ys, a[1].ys)
-    alone = solve.simulate(eqx.tree_at(lambda c: c.track, paper_case, rails[0]), 0.0, t1)
+    alone = solve.simulate(cases[0], 0.0, t1)
     k = int(0.004 / 1.9e-5)
     assert a[0].ys.shape == alone.ys.shape
     np.testing.assert_allclose(a[0].ys[:k], alone.ys[:k], rtol=1e-9, atol=1e-12)
-    with pytest.raises(ValueError, match="track.stack: profiles of 2 different array shapes"):
-        track.stack([rails[0], jaxsled.track.flat_profile(10.0)])
+    short = eqx.tree_at(lambda c: c.track, cases[1], jaxsled.track.flat_profile(10.0))
+    with pytest.raises(ValueError, match="simulate_many: case 1 differs from case 0 .* the shape of an array"):
+        solve.simulate_many([cases[0], short], 0.0, t1)

@@ -17,7 +17,7 @@ import numpy as np
 from . import dynamics, params, sharding, solve, validate
 from .stats import mean_and_se
 from .loads import G_M_S2
-from .track import synthesize
+from .track import check_seeds, synthesize
 
 
 class Window(eqx.Module):
@@ -61,20 +61,29 @@ class Window(eqx.Module):
         return cls(t0, float(np.interp(t0, ts, vx)), duration_s, settle_s, margin_m)
 
 
-def window_tracks(case, window, seeds, ds_m=0.05, spectra=None):
+def window_tracks(case, window, seeds, ds_m=0.05, spectra=None, devices=None):
     """One rail segment per seed, long enough for the window, from the case's spectrum.
 
     spectra: a sequence of TrackSpectrum (PSD classes, amplitudes) to use instead; the segments are
     then spectrum-major, len(spectra) x len(seeds), each spectrum with the same seeds (the same
-    random phases, so a change of amplitude alone scales the same rail)."""
+    random phases, so a change of amplitude alone scales the same rail). The seeds are split over
+    `devices` (default: all local devices; `sharding.per_device`), each synthesising its share."""
     spectra = [case.spectrum] if spectra is None else list(spectra)
     if not spectra or any(sp is None for sp in spectra):
         raise ValueError("window_tracks: the case has no track spectrum and none was given; pass spectra or tracks")
-    length = window_length_m(window)
-    parts = [synthesize(sp, length, ds_m, seeds, x0_m=-window.margin_m) for sp in spectra]
-    if case.aero_fluctuation is not None:
-        parts = [case.aero_fluctuation.realise(p, seeds, length, ds_m, -window.margin_m) for p in parts]
-    return parts[0] if len(parts) == 1 else jax.tree.map(lambda *a: jnp.concatenate(a), *parts)
+    seeds = check_seeds(seeds)
+    shared = [(case.aero_fluctuation, sp, window_length_m(window), ds_m, -window.margin_m) for sp in spectra]
+    parts = [jax.tree.map(lambda a: a[:seeds.size], sharding.per_device(
+        _segments, sh, jnp.asarray(seeds, dtype=jnp.uint32), devices, min_share=2)) for sh in shared]
+    return parts[0] if len(parts) == 1 else jax.tree.map(lambda *a: np.concatenate(a), *parts)
+
+
+@eqx.filter_jit
+def _segments(shared, seeds):
+    """The rail segments of a block of seeds, with their aero processes where the case has one."""
+    fluctuation, spectrum, length_m, ds_m, x0_m = shared
+    part = synthesize(spectrum, length_m, ds_m, seeds, x0_m=x0_m)
+    return part if fluctuation is None else fluctuation.realise(part, seeds, length_m, ds_m, x0_m)
 
 
 def window_length_m(window):

@@ -7,8 +7,8 @@ centred on 1700 m/s, different track seeds) in one montecarlo.evaluate call spli
 devices (one XLA host device per allowed core, see experiments/_cli.py); and accuracy: the
 ensemble-mean RMS front a_y over --accuracy-seeds seeds with its standard error, against RK4 at
 dt = 1e-6 s on the same seeds (a float32 row, `symplectic_euler_float32`, also against the same
-scheme in float64, paired, on --float32-seeds seeds; it has no whole run); the wear surrogate's cost per speed point and for h(s) of a whole
-run, and the two-pass workflow against one forward run; the Monte-Carlo evaluator
+scheme in float64, paired, on --float32-seeds seeds; it has no whole run); the wear surrogate's
+cost per speed point and for h(s) of a whole run, and the two-pass workflow against one forward run; the Monte-Carlo evaluator
 (montecarlo.evaluate, 9 gaps x 32 tracks). Timings are medians of --repeats calls after a compile
 call. Runs whose projected cost exceeds --budget-s are skipped and recorded as such. Where the
 platform can pin a process (Linux), the default scheme's whole run is also timed in a fresh process

@@ -25,8 +25,6 @@ import warnings
 
 from experiments import _cli
 
-ENSEMBLE_BATCH = 8  # whole runs in one batched program: 0.4 GB of saved steps for dang2022
-
 
 def main(argv=None):
     p = _cli.parser(__doc__, "out/reproduce_paper", quick=False, scheme=True)
@@ -92,8 +90,8 @@ def main(argv=None):
         done = {s: (summary_run, rms_g) for s in seeds  # the main run's rail: reuse it
                 if np.array_equal(cases[s].track.heights_m, case.track.heights_m)}
         fresh = [s for s in seeds if s not in done]
-        for i in range(0, len(fresh), ENSEMBLE_BATCH):
-            t_run, block = time.perf_counter(), fresh[i:i + ENSEMBLE_BATCH]
+        for i in range(0, len(fresh), solve.WHOLE_RUN_BATCH):
+            t_run, block = time.perf_counter(), fresh[i:i + solve.WHOLE_RUN_BATCH]
             sols = solve.simulate_many([cases[s] for s in block], 0.0, t1, scheme)
             for s, sol_s in zip(block, sols):
                 done[s] = analysis.summarise(sol_s, cases[s])[0], analysis.rms_by_speed(sol_s.ts, sol_s.ys, v_centres, 25.0)

@@ -14,8 +14,9 @@ An executor maps chunks to their values, (D, S_chunk) arrays [g], yielded as the
 LocalCluster of N single-threaded worker processes that run with this process's XLA_FLAGS (so they
 compile the program this process would), each pinned to a core of its own where N fits the cores;
 `DaskExecutor("tcp://HOST:PORT")` joins a running scheduler, whose workers must all run one
-platform. Each task carries its whole chunk, so the scheduler spreads the chunks freely. `jaxsled.store.run_chunks` adds the result
-store and the progress bar. Dask is the optional extra `cluster` (pip install -e ".[cluster]").
+platform. Each task carries its whole chunk, so the scheduler spreads the chunks freely.
+`jaxsled.store.run_chunks` adds the result store and the progress bar. Dask is the optional extra
+`cluster` (pip install -e ".[cluster]").
 """
 
 from __future__ import annotations

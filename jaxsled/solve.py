@@ -384,6 +384,9 @@ def _as_arrays(case):
     return jax.tree.map(lambda x: jnp.asarray(x, dtype=jnp.float64) if isinstance(x, float) else x, case)
 
 
+WHOLE_RUN_BATCH = 8  # whole runs a caller puts in one simulate_many call: 0.4 GB of saved steps for dang2022
+
+
 def simulate_many(cases, t0_s=0.0, t1_s=None, scheme=None, devices=None):
     """`simulate` of each case from rest at x = 0, saving every step: one vmapped program over the
     cases, split over the devices (`sharding.per_device`, two cases a device at least). The cases must
@@ -403,10 +406,9 @@ def simulate_many(cases, t0_s=0.0, t1_s=None, scheme=None, devices=None):
     scheme, t1_s = _run_settings(cases[0], scheme, t0_s, t1_s, "simulate_many")
     parts = [eqx.partition(c, eqx.is_array) for c in cases]
     static = parts[0][1]
+    signature = lambda arr: (jax.tree.structure(arr), [np.shape(a) for a in jax.tree.leaves(arr)])  # noqa: E731
     for i, (arr, st) in enumerate(parts[1:], 1):
-        shapes = [jax.tree.map(np.shape, a) for a in (parts[0][0], arr)]
-        if not eqx.tree_equal(st, static) or jax.tree.structure(shapes[0]) != jax.tree.structure(shapes[1]) \
-                or shapes[0] != shapes[1]:
+        if not eqx.tree_equal(st, static) or signature(arr) != signature(parts[0][0]):
             raise ValueError(f"simulate_many: case {i} differs from case 0 in its structure, its static fields or "
                              "the shape of an array (a rail or table of another length); expected one sled on "
                              "rails and tables of one grid")

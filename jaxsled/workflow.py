@@ -18,7 +18,7 @@ from . import analysis, montecarlo, stats, wear
 from .case import WearProfile
 from .dynamics import VX, X
 from .friction import ConstantFriction, PVFriction, fit_pv_friction
-from .solve import Solution, bucket_steps, simulate, simulate_many
+from .solve import WHOLE_RUN_BATCH, Solution, bucket_steps, simulate, simulate_many
 
 
 def wear_speeds(sound_speed_m_s, machs=np.arange(1, 11) * 0.5):
@@ -246,18 +246,15 @@ def mach5_wear_ratios(two_pass, seeds, window=None):
                                      "mu_pv_only": stats.ratio_of_means(mu_only, without)})
 
 
-ENSEMBLE_BATCH = 8  # two-pass runs in one batched program: 0.8 GB of saved steps for dang2022
-
-
 def whole_run_wear_ratio(cases, surrogate, mu_samples=None, t1_s=None, scheme=None, log=print):
     """The paper's statistic over rails: for each case (one per track seed), both passes as whole runs
     and the RMS at 1700 m/s on the line through the 800-1700 m/s windows. cases: (case, TwoPass or
-    None) pairs, a TwoPass already run being reused; the others run ENSEMBLE_BATCH at a time
+    None) pairs, a TwoPass already run being reused; the others run `solve.WHOLE_RUN_BATCH` at a time
     (`run_two_pass_many`). Returns (per-run [without, with] [g], ratio of means and its SE)."""
     done = {i: r for i, (_, r) in enumerate(cases) if r is not None}
     fresh = [i for i in range(len(cases)) if i not in done]
-    for k in range(0, len(fresh), ENSEMBLE_BATCH):
-        t0, block = time.perf_counter(), fresh[k:k + ENSEMBLE_BATCH]
+    for k in range(0, len(fresh), WHOLE_RUN_BATCH):
+        t0, block = time.perf_counter(), fresh[k:k + WHOLE_RUN_BATCH]
         done.update(zip(block, run_two_pass_many([cases[i][0] for i in block], surrogate, mu_samples, t1_s, scheme)))
         log(f"whole-run ensemble: runs {block[0] + 1}-{block[-1] + 1} of {len(cases)}, both passes batched, "
             f"{time.perf_counter() - t0:.1f} s")

@@ -1,0 +1,197 @@
+"""Tangent dynamics of a Mach-5 window: the tangent map checked against differences, and the leading
+Lyapunov exponents by Benettin's method.
+
+The sled's window is a non-autonomous ODE (the rail under the slippers, the thrust and the mass
+change along the run). Over a horizon T its discrete flow y(t0) -> y(t0 + T) (the scheme's fixed
+steps) has the tangent map dy(T) = J dy(0), computed here by forward-mode AD (`jax.jvp` through
+diffrax with `diffrax.ForwardMode`). Every gradient estimator of the expected RMS propagates this
+tangent, so a wrong tangent biases all of them: `tangent_check` compares it with central
+differences of the flow on the same rail.
+
+Where the laws are not differentiable (the tangent there is that of one side, as JAX's rules give it;
+each set has zero measure, so a step lands on it with probability zero):
+- `ExactContact` (Eq. 7): the force K d^e + STEP(d; 0, 0, DMAX, c) d_dot is C^1 at contact onset
+  d = 0 for e > 1 (both terms and their first derivatives vanish there: d^e' = e d^(e-1) -> 0 and
+  STEP's slope is 0 at 0), and at d = DMAX (the cubic STEP's slope is 0 at its end); the outer
+  max(., 0), active when the damping pulls during a separation, is only C^0 on raw = 0; d^e has an
+  unbounded second derivative at onset (it matters for second-order methods, not for tangents).
+- `SmoothContact`: softplus for both max operations, smooth everywhere except STEP's end (C^1).
+- Friction: |F_n| is C^0 where F_n changes sign (the slipper passing from the rail top to the
+  rail-head underside across the gap, with zero force on the way); tanh sign regularisation and
+  mu(PV) are smooth (PV has |v| with v near 1700 m/s, never 0).
+- The rail: piecewise cubic Hermite heights, C^1 at the knots (the tangent uses the slope, which
+  is continuous). Aero tables: linear in Mach, C^0 at the table's Mach knots (a speed tangent sees
+  the slope of the segment it is on). Thrust and mass: linear in t, which no state tangent moves.
+
+`lyapunov_exponents` propagates p tangent vectors (vmapped jvps, one primal) and re-orthonormalises
+them by QR every `segment_s` (Benettin et al., Meccanica 15, 1980): the running means of log|R_ii|
+over time converge to the p leading exponents [1/s]. The exponents are those of the dynamic slots
+(positions and velocities); the RMS accumulator has no dynamics and is left out.
+"""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import dynamics, montecarlo, solve
+
+
+def dynamic_slots(case):
+    """State slots that carry dynamics (positions then velocities): every slot but the RMS accumulator."""
+    pos, vel = dynamics.slots(dynamics.state_size(case))
+    return np.array(sorted(pos + vel))
+
+
+def flow(case, y0, t0_s, horizon_s, scheme):
+    """State after horizon_s [s] from y0 at t0_s [s] with a fixed-step scheme (traceable, forward-mode
+    differentiable), and whether the solve succeeded."""
+    if scheme.fixed_dt_s is None:
+        raise ValueError(f"flow: scheme {scheme.name} is adaptive; expected a fixed-step scheme (an adaptive "
+                         "step's controller would make the tangent that of a different grid)")
+    _, ys, result, _ = solve.solve(case, y0, t0_s, t0_s + horizon_s, scheme, solve.SaveEnd(),
+                                   scheme.max_steps(horizon_s), adjoint=diffrax.ForwardMode())
+    return ys[-1], result == diffrax.RESULTS.successful
+
+
+def _check_horizon(where, name, value_s, lo_s, hi_s, why):
+    v = float(value_s)
+    if not (np.isfinite(v) and lo_s <= v <= hi_s):
+        raise ValueError(f"{where}: {name} = {v} s; expected {lo_s:g}-{hi_s:g} s ({why})")
+    return v
+
+
+def _contact_events(case, y0, t0_s, horizon_s, scheme):
+    """Contact onsets and separations over the horizon (every slipper, either face: |F_n| > 1 N changing)."""
+    save = solve.SaveStepsFn(lambda t, y, c: dynamics.outputs(t, y, c)["normal_N"])
+    ts, fn, _, _ = solve.solve(case, y0, t0_s, t0_s + horizon_s, scheme, save, scheme.max_steps(horizon_s))
+    on = jnp.where(jnp.isfinite(ts)[:, None], jnp.abs(fn) > 1.0, False)  # 1 N: the smooth law is never 0
+    change = on[1:] != on[:-1]
+    return jnp.sum(change & on[1:]), jnp.sum(change & on[:-1])
+
+
+@eqx.filter_jit
+def _tangent_and_differences(case, y0, t0_s, v, gap_m, dgap_m, horizon_s, eps, scheme):
+    def f(y, g):
+        return flow(montecarlo.apply_design(case, {"gap_m": g}), y, t0_s, horizon_s, scheme)
+
+    y1, dy, ok = jax.jvp(f, (y0, gap_m), (v, dgap_m), has_aux=True)
+    plus = jax.vmap(lambda e: f(y0 + e * v, gap_m + e * dgap_m)[0])(eps)
+    minus = jax.vmap(lambda e: f(y0 - e * v, gap_m - e * dgap_m)[0])(eps)
+    return y1, ok, dy, (plus - minus) / (2.0 * eps[:, None]), _contact_events(case, y0, t0_s, horizon_s, scheme)
+
+
+def tangent_check(case, y0, t0_s, direction, gap_direction_m=0.0, horizon_s=5e-4, eps=(1e-1, 1e-2, 1e-3),
+                  scheme=None):
+    """The tangent map of the flow against central differences of the flow, along one direction of the
+    start state and the slippers' gap.
+
+    direction: a state perturbation (same shape as y0, SI units of each slot; scale it to a physical
+    size, e.g. 1 um in heave, 1 mm/s in heave rate); gap_direction_m: a gap perturbation [m] of every
+    slipper (e.g. 1e-6); eps: the fractions of both for the differences. Returns a dict: jvp (the
+    tangent dy(T)), fd (one row per eps), rel_error (|fd - jvp| / |jvp| over the dynamic slots, each
+    slot in units of the direction's size in it), onsets and separations (contact events in the
+    horizon, every slipper and face)."""
+    where = "tangent_check"
+    horizon_s = _check_horizon(where, "horizon_s", horizon_s, 1e-5, 5e-3, "below one Lyapunov time, ~2 ms")
+    eps = np.asarray(eps, dtype=np.float64)
+    if eps.ndim != 1 or eps.size < 1 or not np.all((eps > 0) & (eps <= 1)):
+        raise ValueError(f"{where}: eps = {eps}; expected fractions in (0, 1] of the direction")
+    v = np.asarray(direction, dtype=np.float64)
+    if v.shape != np.shape(y0) or not np.all(np.isfinite(v)) or not np.any(v):
+        raise ValueError(f"{where}: direction of shape {v.shape}; expected a finite, non-zero state of shape "
+                         f"{np.shape(y0)}")
+    dg = float(gap_direction_m)
+    if not (np.isfinite(dg) and abs(dg) <= 1e-4):
+        raise ValueError(f"{where}: gap_direction_m = {dg} m; expected a finite gap perturbation of at most 0.1 mm")
+    scheme = solve.default_scheme(case) if scheme is None else scheme
+    gap = case.slippers.gap_m
+    y1, ok, dy, fd, (onsets, separations) = _tangent_and_differences(
+        case, jnp.asarray(y0), jnp.asarray(t0_s, dtype=jnp.float64), jnp.asarray(v), gap, jnp.full_like(gap, dg),
+        horizon_s, jnp.asarray(eps), scheme)
+    if not bool(ok):
+        raise solve.SimulationError(f"{where}: the solve over {horizon_s} s failed")
+    keep = dynamic_slots(case)
+    size = np.abs(v[keep])
+    scale = np.where(size > 0, size, np.max(size))
+    dyn, fdn = np.asarray(dy)[keep] / scale, np.asarray(fd)[:, keep] / scale
+    err = np.linalg.norm(fdn - dyn, axis=1) / np.linalg.norm(dyn)
+    return dict(jvp=np.asarray(dy), fd=np.asarray(fd), rel_error=err, eps=eps, y1=np.asarray(y1),
+                onsets=int(onsets), separations=int(separations))
+
+
+def benettin(step, y0, q0, n_segments, segment_s):
+    """Benettin's algorithm for any tangent-propagating map: the running Lyapunov exponents [1/s].
+
+    step(y, Q) -> (y', W, ok): the state after one segment and the tangent vectors W (columns, the
+    dynamic coordinates only) propagated from the orthonormal columns Q. Returns (exponents (p,),
+    running (n_segments, p): the estimate after each segment, ok: every segment succeeded)."""
+
+    def one(carry, _):
+        y, q, ok = carry
+        y, w, ok_k = step(y, q)
+        q, r = jnp.linalg.qr(w)
+        d = jnp.diagonal(r)
+        q = q * jnp.sign(d)[None, :]
+        return (y, q, ok & ok_k), jnp.log(jnp.abs(d))
+
+    (_, _, ok), logs = jax.lax.scan(one, (y0, q0, jnp.asarray(True)), None, length=n_segments)
+    running = jnp.cumsum(logs, axis=0) / (segment_s * jnp.arange(1, n_segments + 1))[:, None]
+    return running[-1], running, ok
+
+
+def _window_exponents(case, window, track, scheme, n_vectors, segment_s, key):
+    c, y0, t0 = montecarlo.window_start(case, window, track)
+    y, ok0 = flow(c, y0, t0, window.settle_s, scheme)
+    keep = jnp.asarray(dynamic_slots(c))
+    n = keep.size
+    q0 = jnp.linalg.qr(jax.random.normal(key, (n, n_vectors), dtype=jnp.float64))[0]
+    n_seg = int(round((window.duration_s - window.settle_s) / segment_s))
+
+    def step(state, q):
+        y, t = state
+        full = jnp.zeros((y.shape[0], n_vectors), dtype=q.dtype).at[keep].set(q)
+        y1, w, ok = jax.vmap(lambda col: jax.jvp(lambda yy: flow(c, yy, t, segment_s, scheme), (y,), (col,),
+                                                 has_aux=True), in_axes=1, out_axes=(None, 1, None))(full)
+        return (y1, t + segment_s), w[keep], ok
+
+    exps, running, ok = benettin(step, (y, t0 + window.settle_s), q0, n_seg, segment_s)
+    return exps, running, ok & ok0
+
+
+@eqx.filter_jit
+def _exponents_batch(case, window, tracks, scheme, n_vectors, segment_s, keys):
+    return jax.vmap(lambda tr, k: _window_exponents(case, window, tr, scheme, n_vectors, segment_s, k))(tracks, keys)
+
+
+def lyapunov_exponents(case, window, seeds, n_vectors=None, segment_s=1e-3, scheme=None, tracks=None, key=0):
+    """The leading Lyapunov exponents [1/s] of the window's scored part on each rail (vmapped).
+
+    n_vectors: how many (default: every dynamic slot, 6 for the rigid sled); segment_s: the
+    re-orthonormalisation interval (below one e-fold, ~2 ms). Returns a dict with `exponents`
+    (S, p), `running` (S, n_segments, p) (their convergence with the window length), `times_s`
+    (the scored time at each segment's end), and `seeds`."""
+    where = "lyapunov_exponents"
+    seeds = np.asarray(seeds)
+    scored = window.duration_s - window.settle_s
+    segment_s = _check_horizon(where, "segment_s", segment_s, 1e-5, scored, "at most the scored window, and below "
+                               "one e-fold (~2 ms) to keep the tangents independent")
+    if abs(scored / segment_s - round(scored / segment_s)) > 1e-6:
+        raise ValueError(f"{where}: segment_s = {segment_s} s does not divide the scored window ({scored:g} s); "
+                         "expected a divisor")
+    n_dyn = dynamic_slots(case).size
+    n_vectors = n_dyn if n_vectors is None else n_vectors
+    if isinstance(n_vectors, bool) or not isinstance(n_vectors, (int, np.integer)) or not 1 <= n_vectors <= n_dyn:
+        raise ValueError(f"{where}: n_vectors = {n_vectors!r}; expected an integer in 1..{n_dyn} (the dynamic slots)")
+    scheme = solve.default_scheme(case) if scheme is None else scheme
+    tracks = montecarlo.window_tracks(case, window, seeds) if tracks is None else tracks
+    keys = jax.random.split(jax.random.PRNGKey(key), seeds.size)
+    exps, running, ok = _exponents_batch(case, window, tracks, scheme, int(n_vectors), segment_s, keys)
+    if not np.all(np.asarray(ok)):
+        raise solve.SimulationError(f"{where}: the solve failed on seeds {seeds[~np.asarray(ok)].tolist()}")
+    n_seg = running.shape[1]
+    return dict(exponents=np.asarray(exps), running=np.asarray(running), seeds=seeds,
+                times_s=segment_s * np.arange(1, n_seg + 1))

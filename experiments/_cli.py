@@ -1,7 +1,8 @@
 """The shared command-line helper of the experiments: common flags, checks before any compile, runtime setup.
 
-Every job builds its parser with `parser(...)`, validates with `check(...)` before it touches JAX,
-and calls `start(args)` to set the runtime: XLA host devices (one per allowed core, so a batch is
+Every job builds its parser with `parser(...)`, validates with `check(...)` before it touches JAX
+(check also takes the lock of --out, so that one job at a time writes there, and checks its free
+space), and calls `start(args)` to set the runtime: XLA host devices (one per allowed core, so a batch is
 split over the cores by `jax.sharding`) and float64. Process-wide settings are made only here,
 in command-line entry points, never on importing the package.
 """
@@ -14,6 +15,11 @@ import tempfile
 from pathlib import Path
 
 SCHEMES = ("symplectic_euler", "rk4")
+# free space a job needs in --out, checked before its long part. The largest outputs: up to a dozen
+# figures at dpi 110 (0.1-1 MB each), JSON of a few MB (optimise.json with every window's value),
+# stored chunks of kB each, a case folder (~0.1 MB), the identification's checkpoint (kB to MB): well
+# under 20 MB; 50 MB leaves room and refuses only a nearly full disk.
+OUT_BYTES = 50 * 10**6
 _FROM_COMMAND_LINE = False  # set by a job's command-line entry point (`command_line`), never on import
 
 
@@ -58,7 +64,39 @@ def check(p, a):
             pass
     except OSError as err:
         p.error(f"--out {out}: cannot write there ({err.strerror})")
+    from jaxsled import records
+
+    try:
+        records.require_free_space(out, OUT_BYTES)
+        records.lock_folder(out)  # held until the process exits (atexit); refused while another job holds it
+    except ValueError as err:
+        p.error(f"--out {err}")
+    except OSError as err:
+        p.error(f"--out {out}: cannot write its lock file ({err.strerror})")
+    _release_on_error(p, out)
     return a
+
+
+def _release_on_error(p, out):
+    """A later refusal of the job's flags (p.error) releases --out's lock first, so that a job refused
+    from Python (a notebook, a test) does not hold its --out until its process ends."""
+    error = p.error
+
+    def release_then_error(message):
+        from jaxsled import records
+
+        records.release_folder(out)
+        error(message)
+
+    p.error = release_then_error
+
+
+def release(a):
+    """Release the lock of a job's --out that check took (a job run from Python holds it until its
+    process exits otherwise); nothing when it holds none."""
+    from jaxsled import records
+
+    records.release_folder(a.out)
 
 
 def sized(p, a, name, quick_value):

@@ -158,6 +158,15 @@ def main(argv=None):
 
     summary = workflow.two_pass_summary(res, surrogate, m5, whole, t1, a.quick, a.seed, (s1, s2))
 
+    summary["wall_s"] = time.perf_counter() - wall0
+    summary = records.jsonable(summary)  # NaN -> None, as the table below reads it
+    records.write_json(a.out / "summary.json", summary, records.provenance(
+        a.case_folder, case.name, scheme=res.pass1.scheme, seeds=[seed_label], window_seeds=np.arange(1000, 1000 + n_tracks),
+        ensemble_seeds=list(range(a.ensemble))))
+
+    md = comparison_markdown(summary, n_tracks, seed_label, a.quick)
+    records.atomic_write_text(a.out / "comparison.md", md)
+    print(md)
     log("[friction_wear] writing figures")
     by_speed = summary["rms_ay_front_g_by_speed"]
     rates = wr.rates_m_per_m
@@ -179,17 +188,7 @@ def main(argv=None):
                                                  label="without friction and wear",
                                                  runs=[(np.array(by_speed["pass2_g"]), "with friction and wear")]),
     }
-    for name, fig in figs.items():
-        fig.savefig(a.out / name, dpi=110)
-    summary["wall_s"] = time.perf_counter() - wall0
-    summary = records.jsonable(summary)  # NaN -> None, as the table below reads it
-    records.write_json(a.out / "summary.json", summary, records.provenance(
-        a.case_folder, case.name, scheme=res.pass1.scheme, seeds=[seed_label], window_seeds=np.arange(1000, 1000 + n_tracks),
-        ensemble_seeds=list(range(a.ensemble))))
-
-    md = comparison_markdown(summary, n_tracks, seed_label, a.quick)
-    records.atomic_write_text(a.out / "comparison.md", md)
-    print(md)
+    plots.save_all(figs, a.out)  # after the results: a figure that fails to write loses none of them
     log(f"[friction_wear] wrote {a.out}/ in {summary['wall_s']:.1f} s")
     return summary
 

@@ -111,9 +111,7 @@ def main(argv=None):
     wall0 = time.perf_counter()
     for name in OUTPUTS:  # an earlier run's outputs would look current until this run rewrites them
         (a.out / name).unlink(missing_ok=True)
-    chunk_store = store.ResultStore(a.out / "chunks")
-    if not a.resume:
-        chunk_store.clear()
+    chunk_store = store.ResultStore(a.out / "chunks", fresh=not a.resume)  # fresh: cleared, never read
     case = jaxsled.load_case(a.case_folder)
     worn_at = None
     window = montecarlo.Window(duration_s=0.03, settle_s=0.01) if a.quick else montecarlo.Window()
@@ -189,6 +187,10 @@ def main(argv=None):
         window=dict(t_s=window.t_s, vx_m_s=window.vx_m_s, duration_s=window.duration_s, settle_s=window.settle_s),
         quick=a.quick,
     )
+    result["wall_s"] = time.perf_counter() - wall0
+    records.write_json(a.out / "optimise.json", result, records.provenance(
+        a.case_folder, case.name, scheme=scheme, seeds=seeds, validation_seeds=seeds + seeds.size,
+        optimiser_seeds=plan["seeds"]))
     log("[optimise_gap] writing figures")
     figs = {
         "sweep.png": plots.gap_sweep(gaps_mm, sweep.mean_g, sweep.se_g, sweep_min, sweep_ci, path_mm=gaps_path,
@@ -198,12 +200,7 @@ def main(argv=None):
             gaps_mm[1:-1], *(np.array(validation[k]) for k in ("fd_slope_g_per_u", "fd_se", "estimator_g_per_u",
                                                                "estimator_se")), a.estimator),
     }
-    for name, fig in figs.items():
-        fig.savefig(a.out / name, dpi=110)
-    result["wall_s"] = time.perf_counter() - wall0
-    records.write_json(a.out / "optimise.json", result, records.provenance(
-        a.case_folder, case.name, scheme=scheme, seeds=seeds, validation_seeds=seeds + seeds.size,
-        optimiser_seeds=plan["seeds"]))
+    plots.save_all(figs, a.out)
     log(f"[optimise_gap] sweep minimum {sweep_min:.2f} mm (90 % CI {sweep_ci[0]:.2f}-{sweep_ci[1]:.2f}); "
         + (f"optimiser {optimum:.2f} mm ({'inside' if result['optimum_inside_sweep_ci'] else 'outside'} the CI) "
            if optimum is not None else "")

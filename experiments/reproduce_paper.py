@@ -112,21 +112,9 @@ def main(argv=None):
             f"{v:.0f}": (None if math.isnan(r) else float(r)) for v, r in zip(v_centres, q[1])}
         ens_md = ("\n" + analysis.ensemble_markdown(stats, seeds) + "\nDiagnostic: contact sign ratio above Mach 4, median "
                   f"{stats['contact_sign_ratio_above_mach4']['median']:.3g}.\n")
-    log("[reproduce_paper] writing figures")
-    paper = {k: v[0] for k, v in analysis.PAPER_TARGETS.items()}
-    figs = {
-        "fig14_inputs.png": plots.fig14(ts, ys, out["normal_front_N"], v_centres, rms_p),
-        "fig21_displacement_velocity.png": plots.fig21(ts, ys, paper),
-        "fig22_pitch.png": plots.fig22([(ts, ys[:, dynamics.TH], "jaxsled")]),
-        "fig23_ay_front.png": plots.fig23(ts, out["ay_front_m_s2"]),
-        "fig24_rms_vs_velocity.png": plots.fig24(v_centres, rms_g, label=f"track seed {seed_label}", band=band,
-                                                 runs=() if series is None else _test_curve(series)),
-        "fig26_spectrogram.png": plots.fig26(ts, out["ay_front_m_s2"]),
-    }
+    test_figs = {}
     if series is not None:
-        summary["test_data"] = compare_test_data(a, series, summary_run, sol, figs)
-    for name, fig in figs.items():
-        fig.savefig(a.out / name, dpi=110)
+        summary["test_data"] = compare_test_data(a, series, summary_run, sol, test_figs)
     summary["wall_s"] = time.perf_counter() - wall0
     records.write_json(a.out / "summary.json", summary, records.provenance(
         a.case_folder, case.name, scheme=sol.scheme, seeds=[seed_label],
@@ -138,6 +126,18 @@ def main(argv=None):
     records.atomic_write_text(a.out / "comparison.md", f"# jaxsled vs Dang et al. (2022)\n\n{md}{note}{diag}\n"
                                          f"Scheme: {sol.scheme}; track seed: {seed_label}; wall time {summary['wall_s']:.1f} s.\n"
                                          f"{ens_md}")
+    log("[reproduce_paper] writing figures")
+    paper = {k: v[0] for k, v in analysis.PAPER_TARGETS.items()}
+    figs = {
+        "fig14_inputs.png": plots.fig14(ts, ys, out["normal_front_N"], v_centres, rms_p),
+        "fig21_displacement_velocity.png": plots.fig21(ts, ys, paper),
+        "fig22_pitch.png": plots.fig22([(ts, ys[:, dynamics.TH], "jaxsled")]),
+        "fig23_ay_front.png": plots.fig23(ts, out["ay_front_m_s2"]),
+        "fig24_rms_vs_velocity.png": plots.fig24(v_centres, rms_g, label=f"track seed {seed_label}", band=band,
+                                                 runs=() if series is None else _test_curve(series)),
+        "fig26_spectrogram.png": plots.fig26(ts, out["ay_front_m_s2"]),
+    }
+    plots.save_all({**figs, **test_figs}, a.out)  # after the results: a figure that fails to write loses none of them
     print(md + ens_md)
     print(f"[reproduce_paper] max a_y front {summary['max_abs_ay_front_g']:.1f} g; wrote {a.out}/ in "
           f"{summary['wall_s']:.1f} s", flush=True)

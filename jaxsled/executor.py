@@ -77,7 +77,9 @@ def evaluate_chunk(chunk):
     if platform != chunk.platform:
         raise RuntimeError(f"evaluate_chunk: this process runs on {platform}; the chunk was made for "
                            f"{chunk.platform} (its key names that platform)")
-    return montecarlo.evaluate(chunk.case, chunk.designs or None, chunk.seeds, chunk.window, chunk.scheme).values_g
+    # a chunk is a block of a larger sample: one seed is allowed (its standard error is the whole sample's)
+    return montecarlo.evaluate(chunk.case, chunk.designs or None, chunk.seeds, chunk.window, chunk.scheme,
+                               standard_error=False).values_g
 
 
 def digest(tree):

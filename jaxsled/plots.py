@@ -1,6 +1,11 @@
-"""Matplotlib figures in the manner of the paper's (Figs. 14, 21-24, 26). Each returns a Figure."""
+"""Matplotlib figures in the manner of the paper's (Figs. 14, 21-24, 26). Each returns a Figure;
+`save` writes one atomically (rendered in memory, then records.atomic_write_bytes), so a failing
+render or a full disk never leaves a partial or 0-byte figure."""
 
 from __future__ import annotations
+
+import io
+from pathlib import Path
 
 import matplotlib
 
@@ -8,8 +13,28 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from . import records  # noqa: E402
 from .dynamics import VX, X  # noqa: E402
 from .loads import G_M_S2  # noqa: E402
+
+
+def save(fig, path, dpi=110):
+    """Write a figure to path (its format from the suffix) atomically, then close it: rendered into
+    memory first, so an error while rendering writes nothing, and written through a temporary file and
+    a rename, so a failed write (a full disk) leaves no partial file. Returns path."""
+    path = Path(path)
+    buf = io.BytesIO()
+    try:
+        fig.savefig(buf, format=path.suffix[1:] or None, dpi=dpi)
+    finally:
+        plt.close(fig)
+    return records.atomic_write_bytes(path, buf.getvalue())
+
+
+def save_all(figs, folder, dpi=110):
+    """save() each {file name: Figure} of figs into folder, in order."""
+    for name, fig in figs.items():
+        save(fig, Path(folder) / name, dpi)
 
 
 def envelope(t, y, n_bins=4000):
@@ -250,8 +275,7 @@ def identify_figures(result, out):
     ax.set(xlabel="generation", ylabel="loss (sum of squared residuals)")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out / "loss_by_generation.png", dpi=120)
-    plt.close(fig)
+    save(fig, out / "loss_by_generation.png", dpi=120)
 
     rows_s = {r["statistic"]: r for r in result["best"]["residuals"]}
     val = result["validation"][0]
@@ -267,8 +291,7 @@ def identify_figures(result, out):
     ax.set(xlabel="residual [tolerances or SE] (0: target met)")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "targets.png", dpi=120)
-    plt.close(fig)
+    save(fig, out / "targets.png", dpi=120)
 
     fig, ax = plt.subplots(figsize=(6, 4))
     for v, style in zip(result["validation"], ("o-", "s--")):
@@ -281,8 +304,7 @@ def identify_figures(result, out):
     ax.set(xlabel="gap [mm]", ylabel="RMS front a_y at Mach 5 [g]")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "gap_curve.png", dpi=120)
-    plt.close(fig)
+    save(fig, out / "gap_curve.png", dpi=120)
 
     trade = result["tradeoff"]
     if len(trade["pair"]) == 2:
@@ -296,5 +318,4 @@ def identify_figures(result, out):
                title="trade-off over every point evaluated")
         ax.legend(fontsize=8)
         fig.tight_layout()
-        fig.savefig(out / "tradeoff.png", dpi=120)
-        plt.close(fig)
+        save(fig, out / "tradeoff.png", dpi=120)

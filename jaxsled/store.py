@@ -2,18 +2,25 @@
 
 `ResultStore(folder)` keeps one NumPy .npz file per finished chunk, named by its key
 (`executor.chunk_key`: a hash of the case's content, designs, seeds, window, scheme, device
-platform and package version), and index.json listing them. Every file is written atomically
-(records.atomic_write_bytes: a temporary file in the same folder, then a rename), so after an
-interrupt (Ctrl-C or a kill) the folder holds complete chunks only. `run_chunks` evaluates what
-the store lacks through an executor, stores each chunk as it finishes, shows a tqdm bar on stderr
-(windows done/total, windows/s, remaining time, the stage's name) and returns the values in seed
-order: the same bits whether the run was interrupted and resumed or not.
+platform and package version), and index.json listing them with the SHA-256 of each file. Every
+file is written atomically (records.atomic_write_bytes: a temporary file in the same folder, then
+a rename), so after an interrupt (Ctrl-C or a kill) the folder holds complete chunks only.
+`ResultStore(folder, fresh=True)` (a run without --resume) clears the folder without reading it,
+so even an unreadable index is no obstacle. A stored chunk is used only when its bytes have the
+checksum the index lists, it reads as a chunk and its values are finite; one that does not (a
+truncated, altered or non-finite chunk, or a file the index does not list) is recomputed, with a
+warning on stderr naming the file and why. `run_chunks` evaluates what the store lacks through an
+executor, stores each chunk as it finishes, shows a tqdm bar on stderr (windows done/total,
+windows/s, remaining time, the stage's name) and returns the values in seed order: the same bits
+whether the run was interrupted and resumed or not.
 """
 
 from __future__ import annotations
 
+import hashlib
 import io
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -25,40 +32,92 @@ from .executor import chunk_key
 INDEX = "index.json"
 
 
-class ResultStore:
-    """Finished chunks in `folder`: <key>.npz (values [g], key, seeds) and index.json."""
+def _warn(path, why):
+    print(f"[store] warning: {path}: {why}; recomputing the chunk", file=sys.stderr, flush=True)
 
-    def __init__(self, folder):
+
+def sha256(data):
+    """Hex SHA-256 of bytes (a chunk file's)."""
+    return hashlib.sha256(data).hexdigest()
+
+
+class ResultStore:
+    """Finished chunks in `folder`: <key>.npz (values [g], key, seeds) and index.json (each chunk's
+    meta and the sha256 of its file). fresh=True: clear the folder first (without reading it)."""
+
+    def __init__(self, folder, fresh=False):
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
-        index = self.folder / INDEX
-        self.index = records.read_json(index, "result-store index")["chunks"] if index.exists() else {}
+        if fresh:
+            self.clear()
+        else:
+            self.index = self._read_index()
+
+    def _read_index(self):
+        """The index's chunk entries; an unreadable or malformed index is a warning and an empty index
+        (every stored chunk then unlisted, so recomputed rather than trusted)."""
+        path = self.folder / INDEX
+        if not path.exists():
+            return {}
+        try:
+            data = records.read_json(path, "result-store index")
+        except ValueError as err:
+            print(f"[store] warning: {err}; its chunks are recomputed", file=sys.stderr, flush=True)
+            return {}
+        chunks = data.get("chunks") if isinstance(data, dict) else None
+        if not (isinstance(chunks, dict) and all(isinstance(v, dict) for v in chunks.values())):
+            print(f"[store] warning: {path}: expected {{\"chunks\": {{key: entry}}}}; its chunks are recomputed",
+                  file=sys.stderr, flush=True)
+            return {}
+        return chunks
 
     def path(self, key):
         return self.folder / f"{key}.npz"
 
     def get(self, key, shape):
-        """The stored values of chunk `key` (an array of `shape`), or None when it is not stored."""
+        """The stored values of chunk `key` (an array of `shape`), or None when it is not stored or fails a
+        check (a warning on stderr names the file and why: it is then recomputed)."""
         path = self.path(key)
-        if not path.exists():
+        try:
+            data = path.read_bytes()
+        except FileNotFoundError:
             return None
-        with np.load(path) as f:
-            stored_key, values = str(f["key"]), f["values"]
+        entry = self.index.get(key)
+        listed = entry.get("sha256") if isinstance(entry, dict) else None
+        if not isinstance(listed, str):
+            _warn(path, f"not listed with a checksum in {self.folder / INDEX} (a write interrupted before the "
+                        "index was, or a file this store did not write)")
+            return None
+        if sha256(data) != listed:  # checked before the bytes are parsed at all
+            size = entry.get("bytes")
+            why = ("altered" if size in (None, len(data))
+                   else f"{len(data)} bytes where {INDEX} lists {size}: truncated or altered")
+            _warn(path, f"its sha256 {sha256(data)[:16]}... differs from {listed[:16]}... in {INDEX}: {why} since it "
+                        "was stored")
+            return None
+        try:
+            with np.load(io.BytesIO(data)) as f:
+                stored_key, values = str(f["key"]), f["values"]
+        except (zipfile.BadZipFile, EOFError, ValueError, KeyError, OSError) as err:  # only with an edited index
+            _warn(path, f"unreadable as a chunk ({type(err).__name__}: {err})")
+            return None
         if stored_key != key or values.shape != tuple(shape):
             raise ValueError(f"{path}: holds chunk {stored_key} of shape {values.shape}; expected chunk {key} of "
                              f"shape {tuple(shape)} (run without --resume to clear the store)")
+        if values.dtype.kind != "f" or not np.all(np.isfinite(values)):
+            bad = int(values.size - np.count_nonzero(np.isfinite(values))) if values.dtype.kind == "f" else values.size
+            _warn(path, f"holds {bad} non-finite values (NaN or inf) of {values.size} (dtype {values.dtype}); "
+                        "expected finite RMS values [g]")
+            return None
         return values
 
     def put(self, key, values, meta):
-        """Store a finished chunk's values (atomically) and list it in the index with `meta`."""
+        """Store a finished chunk's values (atomically) and list it in the index with `meta` and its sha256."""
         buf = io.BytesIO()
         np.savez(buf, values=np.asarray(values), key=np.array(key), seeds=np.asarray(meta["seeds"]))
-        records.atomic_write_bytes(self.path(key), buf.getvalue())
-        self.note(key, meta)
-
-    def note(self, key, meta):
-        """List a stored chunk in the index (rewritten atomically)."""
-        self.index[key] = records.jsonable(meta)
+        data = buf.getvalue()
+        records.atomic_write_bytes(self.path(key), data)
+        self.index[key] = dict(records.jsonable(meta), sha256=sha256(data), bytes=len(data))
         records.write_json(self.folder / INDEX, dict(chunks=self.index))
 
     def clear(self):
@@ -86,10 +145,7 @@ def run_chunks(executor, store, chunks, progress, label):
     rest evaluated by `executor` and stored as each finishes. progress: a tqdm bar on stderr named `label`."""
     keys = [chunk_key(c) for c in chunks]
     shapes = [(_n_designs(c), c.seeds.size) for c in chunks]
-    values = [store.get(k, s) for k, s in zip(keys, shapes)]
-    for c, k, v in zip(chunks, keys, values):
-        if v is not None and k not in store.index:  # written, then interrupted before the index was
-            store.note(k, chunk_meta(c, label))
+    values = [store.get(k, s) for k, s in zip(keys, shapes)]  # None: not stored, or failed a check (warned)
     todo = [i for i, v in enumerate(values) if v is None]
     windows = [d * s for d, s in shapes]
     bar = tqdm(total=sum(windows), initial=sum(windows) - sum(windows[i] for i in todo), desc=label, unit="windows",

@@ -158,6 +158,7 @@ def main(argv=None):
 
     summary = workflow.two_pass_summary(res, surrogate, m5, whole, t1, a.quick, a.seed, (s1, s2))
 
+    by_speed = summary["rms_ay_front_g_by_speed"]  # for Fig. 24, before NaN turns None in the JSON copy
     summary["wall_s"] = time.perf_counter() - wall0
     summary = records.jsonable(summary)  # NaN -> None, as the table below reads it
     records.write_json(a.out / "summary.json", summary, records.provenance(
@@ -168,7 +169,6 @@ def main(argv=None):
     records.atomic_write_text(a.out / "comparison.md", md)
     print(md)
     log("[friction_wear] writing figures")
-    by_speed = summary["rms_ay_front_g_by_speed"]
     rates = wr.rates_m_per_m
     ay1, ay2 = o1["ay_front_m_s2"], o2["ay_front_m_s2"]
     rail = np.asarray(case.track.height(wr.s_grid_m))

@@ -17,10 +17,11 @@ import numpy as np
 
 from . import params, records, validate
 from .runtime import require_float64
-from .contact import AbstractContact, ExactContact
+from .contact import AbstractContact, ExactContact, SmoothContact
 from .friction import AbstractFriction, ConstantFriction, PVFriction
 from .loads import G_M_S2, AeroFluctuation, Loads, Table
-from .track import BandSpectrum, TrackProfile, TrackSpectrum, check_seeds, synthesize
+from .track import (BandSpectrum, TrackProfile, TrackSpectrum, check_rail_rms, check_seeds, profile_from_heights,
+                    synthesize)
 
 DATA_DIR = Path(__file__).parent / "data"
 
@@ -44,17 +45,29 @@ class Slippers(eqx.Module):
 
     @classmethod
     def from_arrays(cls, xi_m, eta_m, gap_m, stiffness, exponent, damping, dmax_m, area_m2):
-        """Validated Slippers; scalars broadcast to the number of slippers given by xi_m."""
-        xi = validate.finite_array("slippers.xi_m", xi_m)
+        """Validated Slippers; scalars broadcast to the number of slippers given by xi_m.
+
+        Every field is one value or one per slipper (else an error naming the field and both sizes);
+        offsets are finite, |xi| <= 50 m and |eta| <= 5 m (larger: millimetres given as metres)."""
+        xi = np.asarray(xi_m, dtype=np.float64)
+        if xi.ndim != 1 or xi.size == 0:
+            raise ValueError(f"slippers.xi_m: shape {xi.shape}; expected a 1-D list of one offset per slipper")
         n = xi.size
-        out = {"xi_m": xi, "eta_m": validate.finite_array("slippers.eta_m", np.broadcast_to(eta_m, (n,)))}
-        for name, val, zero_ok in (("gap_m", gap_m, False), ("stiffness", stiffness, False),
-                                   ("exponent", exponent, False), ("damping", damping, True),
-                                   ("dmax_m", dmax_m, False), ("area_m2", area_m2, False)):
+        out = {}
+        for name, val, zero_ok in (("xi_m", xi, None), ("eta_m", eta_m, None), ("gap_m", gap_m, False),
+                                   ("stiffness", stiffness, False), ("exponent", exponent, False),
+                                   ("damping", damping, True), ("dmax_m", dmax_m, False), ("area_m2", area_m2, False)):
             arr = np.asarray(val, dtype=np.float64)
             if arr.ndim > 1 or (arr.ndim == 1 and arr.size not in (1, n)):
-                raise ValueError(f"slippers.{name}: {arr.size} values for {n} slippers; expected 1 or {n}")
-            out[name] = validate.positive(f"slippers.{name}", np.broadcast_to(arr, (n,)).copy(), allow_zero=zero_ok)
+                raise ValueError(f"slippers.{name}: {arr.size} values for {n} slippers (the size of slippers.xi_m); "
+                                 f"expected 1 or {n}")
+            arr = np.broadcast_to(arr, (n,)).copy()
+            out[name] = (validate.finite_array(f"slippers.{name}", arr) if zero_ok is None else
+                         validate.positive(f"slippers.{name}", arr, allow_zero=zero_ok))
+        validate.within("slippers.xi_m", out["xi_m"], -validate.BODY_OFFSET_M, validate.BODY_OFFSET_M, "m",
+                        "this looks like millimetres (offsets are in m)", "this looks like millimetres (offsets are in m)")
+        validate.within("slippers.eta_m", out["eta_m"], -validate.SLIPPER_DEPTH_M, validate.SLIPPER_DEPTH_M, "m",
+                        "this looks like millimetres (offsets are in m)", "this looks like millimetres (offsets are in m)")
         if np.any(out["exponent"] < 1.0):
             raise ValueError(f"slippers.exponent: {out['exponent']}; expected e >= 1 (Eq. 7)")
         return cls(**{k: jnp.asarray(v) for k, v in out.items()})
@@ -62,6 +75,13 @@ class Slippers(eqx.Module):
     @property
     def count(self):
         return self.xi_m.shape[-1]
+
+
+# A slipper mount's stiffness [N/m]: 1e6 (1 kN/mm, a 10 kg shoe at 50 Hz; below: N/mm given as N/m) to
+# 1e12 (stiffer than the steel contact itself); built-in 3.0e8-3.9e8, identification bounds 1e7-3e10,
+# tests 5e7-3e8.
+MOUNT_STIFFNESS_N_PER_M = (1e6, 1e12)
+WEAR_HEIGHT_MAX_M = validate.GAP_PLAUSIBLE_M[1]  # a wear height above 20 mm exceeds any gap: millimetres
 
 
 class SlipperMount(eqx.Module):
@@ -84,6 +104,13 @@ class SlipperMount(eqx.Module):
         if self.accelerometer not in ("slipper", "body"):
             raise ValueError(f"SlipperMount.accelerometer = {self.accelerometer!r}; expected 'slipper' or 'body'")
         validate.concrete_fields(self, positive=("mass_kg", "stiffness_N_per_m"), nonnegative=("damping_N_s_per_m",))
+        k = self.stiffness_N_per_m
+        if not isinstance(k, jax.core.Tracer) and np.ndim(k) == 0 and not (
+                MOUNT_STIFFNESS_N_PER_M[0] <= float(k) <= MOUNT_STIFFNESS_N_PER_M[1]):
+            raise ValueError(f"SlipperMount.stiffness_N_per_m = {float(k):g} N/m; expected "
+                             f"{MOUNT_STIFFNESS_N_PER_M[0]:g} to {MOUNT_STIFFNESS_N_PER_M[1]:g} N/m" +
+                             (": this looks like N/mm (1000x too small; stiffness is in N/m)"
+                              if k < MOUNT_STIFFNESS_N_PER_M[0] else ""))
 
     @property
     def frequency_hz(self):
@@ -102,6 +129,8 @@ class WearProfile(eqx.Module):
         h = validate.positive("wear.h_m", validate.finite_array("wear.h_m", h_m), allow_zero=True)
         if s.shape != h.shape:
             raise ValueError(f"wear.h_m: {h.size} values for {s.size} positions; expected equal lengths")
+        validate.within("wear.h_m", h, 0.0, WEAR_HEIGHT_MAX_M, "m", "",
+                        "a wear height above 20 mm exceeds any slipper gap: this looks like millimetres (in m)")
         return cls(Table.build(s, h))
 
     @classmethod
@@ -138,6 +167,7 @@ class Case(eqx.Module):
     def __check_init__(self):
         require_float64(f"case {self.name!r}")
         validate.concrete_fields(self, positive=("friction_v_reg_m_s", "t_end_s", "gravity_m_s2"))
+        self.loads.check_plausible(self.t_end_s, where=f"case {self.name!r}: loads")
         if not isinstance(self.contact, AbstractContact):
             raise TypeError(f"case {self.name!r}: contact = {self.contact!r}; expected a contact law, an instance of "
                             "jaxsled.contact.AbstractContact (ExactContact(), SmoothContact(width_m))")
@@ -165,22 +195,30 @@ class Case(eqx.Module):
 
 CASE_KEYS = {  # key: (required, type) of case.json; nested objects are checked by their own readers
     "name": (False, str), "description": (False, str), "t_end_s": (True, float), "sound_speed_m_s": (False, float),
-    "friction_v_reg_m_s": (False, float), "friction": (True, dict), "slippers": (True, dict), "track": (True, dict),
-    "aero_fluctuation": (False, dict), "mount": (False, dict), "provenance": (False, str),
+    "friction_v_reg_m_s": (False, float), "gravity_m_s2": (False, float), "friction": (True, dict),
+    "contact": (False, dict), "slippers": (True, dict), "track": (True, dict), "aero_fluctuation": (False, dict),
+    "mount": (False, dict), "wear_profile": (False, str), "provenance": (False, str),
 }
 SLIPPER_KEYS = ("xi_m", "eta_m", "gap_m", "stiffness_N_per_m_e", "exponent", "damping_N_s_per_m", "dmax_m", "area_m2")
-TRACK_GRID_KEYS = ("length_m", "ds_m", "seed", "x0_m")
+SLIPPER_FIELDS = ("xi_m", "eta_m", "gap_m", "stiffness", "exponent", "damping", "dmax_m", "area_m2")
+TRACK_GRID_KEYS = ("length_m", "ds_m", "seed", "x0_m", "profile_csv")
 SPECTRUM_KEYS = ("family", "scale", "wavelength_min_m", "wavelength_max_m", "short_band_psd_m2_per_rad_m",
                  "short_band_min_m", "short_band_max_m")
 BAND_KEYS = ("family", "edges_m", "scales")
 FRICTION_KEYS = {"constant": ("law", "mu"), "pv": ("law", "a1", "b1", "a2", "b2")}
+CONTACT_KEYS = {"exact": ("law",), "smooth": ("law", "width_m")}
 AERO_FLUCTUATION_KEYS = ("area_m2", "xi_m", "wavelength_m", "octaves", "air_density_kg_m3")
 MOUNT_KEYS = ("mass_kg", "stiffness_N_per_m", "damping_N_s_per_m", "accelerometer")
+TRACK_FILE = "track.csv"  # save_case: the rail's heights, where no seed reproduces it
+WEAR_FILE = "wear_profile.csv"  # save_case: Case.wear, where it is not WearProfile.none()
+GRAVITY_MAX_M_S2 = 100.0  # 10 g: a larger gravity is cm/s^2 (980.665) given as m/s^2
 
 
 def _number(where, v):
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ValueError(f"{where} = {v!r}; expected a number")
+    if not np.isfinite(v):
+        raise ValueError(f"{where} = {v!r}; expected a finite number")
     return float(v)
 
 
@@ -199,6 +237,32 @@ def _friction_from(spec, where="friction"):
     return PVFriction(**{k: _number(f"{where}.{k}", spec[k]) for k in ("a1", "b1", "a2", "b2") if k in spec})
 
 
+def _contact_from(spec, where="contact"):
+    """ExactContact or SmoothContact(width_m) from case.json's contact object {"law": "exact" | "smooth", ...}."""
+    law = spec.get("law") if isinstance(spec, dict) else None
+    if law not in CONTACT_KEYS:
+        raise ValueError(f"{where}.law = {law!r}; expected 'exact' (Eq. 7) or 'smooth' (with width_m [m])")
+    validate.check_keys(where, spec, CONTACT_KEYS[law], required=CONTACT_KEYS[law])
+    return ExactContact() if law == "exact" else SmoothContact(_number(f"{where}.width_m", spec["width_m"]))
+
+
+def _contact_to_dict(contact):
+    if type(contact) is ExactContact:
+        return {"law": "exact"}
+    if type(contact) is SmoothContact:
+        return {"law": "smooth", "width_m": float(contact.width_m)}
+    raise ValueError(f"save_case: contact = {contact!r}; a case folder holds ExactContact() or SmoothContact(width_m) "
+                     "only (a law of your own cannot be saved: set it after load_case)")
+
+
+def _friction_to_dict(fr):
+    if type(fr) is ConstantFriction:
+        return dict(law="constant", mu=float(fr.value))
+    if type(fr) is PVFriction:
+        return dict(law="pv", **{k: float(getattr(fr, k)) for k in ("a1", "b1", "a2", "b2")})
+    raise ValueError(f"save_case: friction = {fr!r}; a case folder holds ConstantFriction or PVFriction only")
+
+
 def spectrum_from_dict(tr, where="track"):
     """A TrackSpectrum, or a BandSpectrum when the object has `edges_m`, from case.json's track object."""
     body = {k: v for k, v in tr.items() if k not in TRACK_GRID_KEYS}
@@ -215,18 +279,66 @@ def spectrum_to_dict(spectrum):
     if isinstance(spectrum, BandSpectrum):
         return dict(family=spectrum.family, edges_m=list(spectrum.edges_m),
                     scales=[float(x) for x in np.asarray(spectrum.scales)])
+    if not isinstance(spectrum, TrackSpectrum):
+        raise ValueError(f"save_case: spectrum = {spectrum!r}; a case folder holds a TrackSpectrum or BandSpectrum")
     return {k: (getattr(spectrum, k) if k == "family" else float(getattr(spectrum, k))) for k in SPECTRUM_KEYS}
 
 
-def load_loads(folder, sound_speed_m_s=340.3):
-    """Loads from thrust.csv, mass.csv and aero.csv in a case folder."""
+def check_wavelengths(spectrum, length_m, where="track"):
+    """Refuse a spectrum whose longest wavelength [m] exceeds the rail's length_m [m]: a rail of that
+    length cannot hold one period of it, and wavelengths in mm (edges of 400-100000) land here."""
+    longest = float(spectrum.longest_wavelength_m)
+    if longest > length_m:
+        keys = "edges_m" if isinstance(spectrum, BandSpectrum) else "wavelength_max_m / short_band_max_m"
+        raise ValueError(f"{where}.{keys}: the longest wavelength {longest:g} m is longer than the rail "
+                         f"(length_m = {length_m:g} m), which cannot hold one period of it: this looks like "
+                         "millimetres (wavelengths are in m)")
+
+
+def synthesised_track(spectrum, aero_fluctuation, seed, length_m, ds_m, x0_m):
+    """The rail of one track seed (and its aero process, where the case has an aero fluctuation), as
+    `load_case` builds it: one TrackProfile on x0_m + k ds_m [m], at least length_m [m] long."""
+    batched = synthesize(spectrum, length_m, ds_m, [seed], x0_m=x0_m)
+    if aero_fluctuation is not None:
+        batched = aero_fluctuation.realise(batched, [seed], length_m, ds_m, x0_m)
+    return jax.tree.map(lambda a: a[0], batched)
+
+
+def read_track_csv(path, ds_m, x0_m):
+    """A TrackProfile from a case folder's rail file: columns height_m [m] (and aero_n, the aero
+    process, where present) on the grid x0_m + k ds_m [m] (the file `save_case` writes)."""
+    cols, _ = validate.read_csv_table(path, ("height_m",), optional=("aero_n",))
+    h = validate.finite_array(f"{path}: height_m", cols["height_m"], min_size=4)
+    check_rail_rms(str(path), x0_m + ds_m * np.arange(h.size), h)
+    out = profile_from_heights(h, ds_m, x0_m)
+    if "aero_n" in cols:
+        out = eqx.tree_at(lambda t: t.aero_n, out, profile_from_heights(cols["aero_n"], ds_m, x0_m),
+                          is_leaf=lambda x: x is None)
+    return out
+
+
+def load_loads(folder, sound_speed_m_s=340.3, t_end_s=None):
+    """Loads from thrust.csv, mass.csv and aero.csv in a case folder, checked as `Loads.from_tables`
+    and `Loads.check_plausible` (with t_end_s [s], the run they must cover); errors name the file
+    and the line."""
     folder = Path(folder)
-    thrust = validate.read_csv_columns(folder / "thrust.csv", ("t_s", "thrust_N"))
-    mass = validate.read_csv_columns(folder / "mass.csv", ("t_s", "mass_kg", "pitch_inertia_kg_m2"))
-    aero = validate.read_csv_columns(folder / "aero.csv", ("mach", "lift_N", "drag_N", "pitch_moment_N_m"))
-    return Loads.from_tables(thrust["t_s"], thrust["thrust_N"], mass["t_s"], mass["mass_kg"],
-                             mass["pitch_inertia_kg_m2"], aero["mach"], aero["lift_N"], aero["drag_N"],
-                             aero["pitch_moment_N_m"], sound_speed_m_s)
+    files = {"thrust": ("t_s", "thrust_N"), "mass": ("t_s", "mass_kg", "pitch_inertia_kg_m2"),
+             "aero": ("mach", "lift_N", "drag_N", "pitch_moment_N_m")}
+    cols, rows = {}, {}
+    for name, columns in files.items():
+        path = folder / f"{name}.csv"
+        cols[name], lines = validate.read_csv_table(path, columns)
+        rows[name] = [f"{path.name} line {n}" for n in lines]
+    th, ma, ae = cols["thrust"], cols["mass"], cols["aero"]
+    f = {k: str(folder / f"{k}.csv") for k in files}
+    labels = {"thrust_t_s": f"{f['thrust']}: t_s", "thrust_N": f"{f['thrust']}: thrust_N",
+              "mass_t_s": f"{f['mass']}: t_s", "mass_kg": f"{f['mass']}: mass_kg",
+              "inertia_kg_m2": f"{f['mass']}: pitch_inertia_kg_m2", "aero_mach": f"{f['aero']}: mach",
+              **{k: f"{f['aero']}: {k}" for k in ("lift_N", "drag_N", "pitch_moment_N_m")}}
+    loads = Loads.from_tables(th["t_s"], th["thrust_N"], ma["t_s"], ma["mass_kg"], ma["pitch_inertia_kg_m2"],
+                              ae["mach"], ae["lift_N"], ae["drag_N"], ae["pitch_moment_N_m"], sound_speed_m_s,
+                              labels=labels)
+    return loads.check_plausible(t_end_s, where=str(folder), rows=rows)
 
 
 def case_folder(name_or_folder):
@@ -249,11 +361,14 @@ def file_track_seed(folder):
 
 
 def load_case(name_or_folder="dang2022", seed=None, track=None):
-    """Load a case folder (built-in name or path). The track is synthesised from case.json's spectrum
-    with `seed` (default: the file's seed) unless a TrackProfile is passed as `track`.
+    """Load a case folder (built-in name or path). The rail is synthesised from case.json's spectrum
+    with `seed` (default: the file's seed), or read from the file the track object names as
+    `profile_csv` (when no seed is passed), unless a TrackProfile is passed as `track`.
 
     case.json is read strictly: unknown keys are errors (with a did-you-mean), so are missing
-    required keys and strings where numbers belong; every error names the file and the field."""
+    required keys, strings where numbers belong and non-finite numbers; every value passes the
+    checks of the API (the gap those of `Case.with_gap`, the tables `Loads.check_plausible`) and
+    every error names the file (and the line of a CSV) and the field."""
     require_float64(f"load_case({str(name_or_folder)!r})")
     if seed is not None:
         check_seeds([seed], "load_case: seed")
@@ -271,10 +386,22 @@ def load_case(name_or_folder="dang2022", seed=None, track=None):
         validate.check_keys(f"{path}: slippers", sl, SLIPPER_KEYS, required=SLIPPER_KEYS)
         vals = {k: _numbers(f"{path}: slippers.{k}", sl[k]) for k in SLIPPER_KEYS}
         slippers = Slippers.from_arrays(*(vals[k] for k in SLIPPER_KEYS))
+        validate.gap_m(f"{path}: slippers.gap_m", vals["gap_m"])  # the check of Case.with_gap: 0.05-20 mm
+        t_end_s = _number(f"{path}: t_end_s", spec["t_end_s"])
+        loads = load_loads(folder, _number(f"{path}: sound_speed_m_s", spec.get("sound_speed_m_s", 340.3)), t_end_s)
         tr = spec["track"]
         validate.check_keys(f"{path}: track", tr, TRACK_GRID_KEYS + SPECTRUM_KEYS + BAND_KEYS,
                             required=("length_m", "ds_m"))
-        spectrum = spectrum_from_dict(tr, f"{path}: track")
+        grid = {k: _number(f"{path}: track.{k}", tr[k]) for k in ("length_m", "ds_m")}
+        x0 = _number(f"{path}: track.x0_m", tr.get("x0_m", 0.0))
+        profile = tr.get("profile_csv")
+        if profile is not None and not isinstance(profile, str):
+            raise ValueError(f"{path}: track.profile_csv = {profile!r}; expected a file name in the case folder")
+        spectral = any(k not in TRACK_GRID_KEYS for k in tr)
+        spectrum = spectrum_from_dict(tr, f"{path}: track") if spectral or profile is None else None
+        if spectrum is not None:
+            check_wavelengths(spectrum, grid["length_m"], f"{path}: track")
+        file_seed = int(check_seeds([tr["seed"]], f"{path}: track.seed")[0]) if "seed" in tr else 0
         fl = spec.get("aero_fluctuation")
         fluct = None
         if fl is not None:
@@ -288,72 +415,165 @@ def load_case(name_or_folder="dang2022", seed=None, track=None):
             mount = SlipperMount(**{k: (v if k == "accelerometer" else _number(f"{path}: mount.{k}", v))
                                     for k, v in mt.items()})
         friction = _friction_from(spec["friction"], f"{path}: friction")
+        contact = _contact_from(spec["contact"], f"{path}: contact") if "contact" in spec else ExactContact()
+        gravity = _number(f"{path}: gravity_m_s2", spec.get("gravity_m_s2", G_M_S2))
+        validate.within(f"{path}: gravity_m_s2", [gravity], None, GRAVITY_MAX_M_S2, "m/s^2", "",
+                        "this looks like cm/s^2 (gravity is in m/s^2, e.g. 9.80665)")
+        wear_profile = WearProfile.none()
+        if "wear_profile" in spec:
+            cols, _ = validate.read_csv_table(folder / spec["wear_profile"], ("s_m", "h_m"))
+            wear_profile = WearProfile.from_table(cols["s_m"], cols["h_m"])
         if track is None:
-            s = tr.get("seed", 0) if seed is None else seed
-            grid = {k: _number(f"{path}: track.{k}", tr[k]) for k in ("length_m", "ds_m")}
-            x0 = _number(f"{path}: track.x0_m", tr.get("x0_m", 0.0))
-            batched = synthesize(spectrum, grid["length_m"], grid["ds_m"], [s], x0_m=x0)
-            if fluct is not None:
-                batched = fluct.realise(batched, [s], grid["length_m"], grid["ds_m"], x0)
-            track = jax.tree.map(lambda a: a[0], batched)
+            if seed is None and profile is not None:
+                track = read_track_csv(folder / profile, grid["ds_m"], x0)
+                if fluct is not None and track.aero_n is None:
+                    raise ValueError(f"{folder / profile}: no aero_n column; expected the aero process of the "
+                                     "case's aero_fluctuation on the rail's grid")
+            elif spectrum is None:
+                raise ValueError(f"{path}: track: load_case(seed={seed}) synthesises a rail from a spectrum, and "
+                                 f"this case's rail is the profile {profile} with none; expected spectrum keys "
+                                 "in the track object, or no seed")
+            else:
+                track = synthesised_track(spectrum, fluct, file_seed if seed is None else seed, grid["length_m"],
+                                          grid["ds_m"], x0)
         elif fluct is not None and track.aero_n is None:
             raise ValueError(f"{path}: the case has an aero_fluctuation but the given track has no aero process; "
                              "build it with AeroFluctuation.realise")
-        loads = load_loads(folder, _number(f"{path}: sound_speed_m_s", spec.get("sound_speed_m_s", 340.3)))
-        return Case(slippers=slippers, loads=loads, track=track, friction=friction,
-                    friction_v_reg_m_s=float(spec.get("friction_v_reg_m_s", 0.01)), t_end_s=float(spec["t_end_s"]),
-                    spectrum=spectrum, aero_fluctuation=fluct, mount=mount, name=str(spec.get("name", folder.name)))
+        return Case(slippers=slippers, loads=loads, track=track, friction=friction, contact=contact,
+                    wear=wear_profile, gravity_m_s2=gravity,
+                    friction_v_reg_m_s=_number(f"{path}: friction_v_reg_m_s", spec.get("friction_v_reg_m_s", 0.01)),
+                    t_end_s=t_end_s, spectrum=spectrum, aero_fluctuation=fluct, mount=mount,
+                    name=str(spec.get("name", folder.name)))
     except ValueError as err:
         msg = str(err)
-        raise ValueError(msg if str(path) in msg else f"{path}: {msg}") from None
+        raise ValueError(msg if str(folder) in msg else f"{path}: {msg}") from None
 
 
-def save_case(case, folder, template=None, description=None, provenance=None):
-    """Write `case` as a case folder that `load_case` reads: case.json, thrust.csv, mass.csv, aero.csv,
-    and the template's wear.json (the wear surrogate of its slipper, which the Case does not hold).
+def _write_columns(path, columns):
+    """A CSV of named 1-D float columns, each value as Python's shortest repr (read back exactly), atomically."""
+    names = list(columns)
+    cells = [map(repr, np.asarray(columns[k], dtype=np.float64).tolist()) for k in names]
+    records.atomic_write_text(path, "\n".join([",".join(names), *map(",".join, zip(*cells))]) + "\n")
 
-    template: a case folder whose case.json supplies the track grid (length, spacing, seed, x0) and
-    keys this function does not derive (default: the built-in dang2022). Returns the folder."""
+
+def _same_leaves(a, b):
+    """Equal tree structure and bit-equal array leaves."""
+    la, ta = jax.tree.flatten(a)
+    lb, tb = jax.tree.flatten(b)
+    return ta == tb and all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(la, lb))
+
+
+def _concrete(case):
+    """Refuse a case save_case cannot write: traced values or a batch (vmapped cases, several rails)."""
+    for path, leaf in jax.tree_util.tree_leaves_with_path(case):
+        if isinstance(leaf, jax.core.Tracer):
+            raise ValueError(f"save_case: case{jax.tree_util.keystr(path)} is traced; expected concrete values "
+                             "(save outside jit / vmap)")
+    n = case.slippers.count
+    for f in SLIPPER_FIELDS:
+        if np.shape(getattr(case.slippers, f)) != (n,):
+            raise ValueError(f"save_case: slippers.{f} of shape {np.shape(getattr(case.slippers, f))}; expected "
+                             f"({n},): one case, not a batch")
+    if np.ndim(case.track.heights_m) != 1:
+        raise ValueError(f"save_case: track.heights_m of shape {np.shape(case.track.heights_m)}; expected one rail "
+                         "(1-D), not a batch")
+
+
+def save_case(case, folder, template=None, description=None, provenance=None, track_seed=None):
+    """Write `case` as a case folder that `load_case` reads back equal (every leaf, bit for bit):
+    case.json (slippers, friction, contact, gravity, friction_v_reg_m_s, t_end_s, sound speed, the
+    spectrum and grid, aero fluctuation, mount), thrust.csv, mass.csv and aero.csv (values written
+    with the digits that read back exactly), the template's wear.json (the wear surrogate of its
+    slipper, which the Case does not hold), wear_profile.csv where Case.wear is not
+    `WearProfile.none()`, and provenance.json (what wrote the folder).
+
+    The rail: where the case's spectrum synthesises exactly the case's rail (and its aero process)
+    with track_seed (default: the template's seed), case.json names that seed; otherwise (a measured
+    rail, another seed, a rail left from an earlier spectrum) the rail's heights are written to
+    track.csv and named as track.profile_csv (`load_case(folder, seed=s)` still synthesises from the
+    spectrum, on the template's length_m). An explicit track_seed that does not reproduce the rail
+    is an error.
+
+    template: a case folder supplying the track length for seeds, the seed, the description (unless
+    `description` is given) and wear.json (default: the built-in dang2022). A case that a folder
+    cannot hold (a contact or friction law of your own, traced or batched values, an aero
+    fluctuation without its process on the rail) is refused, naming the field; so is a folder in
+    the package's data (jaxsled/data). Files left in the folder by an earlier case are removed
+    where this case has none: provenance.md (provenance.json is rewritten), track.csv,
+    wear_profile.csv, and wear.json where the template has none. Returns the folder."""
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
+    data = DATA_DIR.resolve()
+    if folder.resolve() == data or data in folder.resolve().parents:
+        raise ValueError(f"save_case: folder {folder} is inside the package's data ({data}); expected a folder "
+                         "elsewhere (the built-in cases are not overwritten)")
     template = case_folder("dang2022" if template is None else template)
-    spec = read_spec(template)
-    if (template / "wear.json").is_file():
-        records.atomic_write_text(folder / "wear.json", (template / "wear.json").read_text())
-    sl = case.slippers
-    spec["name"] = case.name
-    if description is not None:
-        spec["description"] = description
+    tspec = read_spec(template)
+    wear_json = (template / "wear.json").read_text() if (template / "wear.json").is_file() else None
+    _concrete(case)
+    sl, tr = case.slippers, case.track
+    spec = {"name": case.name}
+    if "description" in tspec or description is not None:
+        spec["description"] = tspec.get("description") if description is None else description
     if provenance is not None:
         spec["provenance"] = provenance
-    spec["slippers"] = {k: [float(v) for v in np.asarray(getattr(sl, f))] for k, f in zip(
-        SLIPPER_KEYS, ("xi_m", "eta_m", "gap_m", "stiffness", "exponent", "damping", "dmax_m", "area_m2"))}
-    fr = case.friction
-    spec["friction"] = (dict(law="constant", mu=float(fr.value)) if isinstance(fr, ConstantFriction) else
-                        dict(law="pv", **{k: float(getattr(fr, k)) for k in ("a1", "b1", "a2", "b2")}))
-    grid = {k: spec["track"][k] for k in TRACK_GRID_KEYS if k in spec["track"]}
-    spec["track"] = {**spectrum_to_dict(case.spectrum), **grid}
-    spec.pop("aero_fluctuation", None)
+    spec.update(t_end_s=float(case.t_end_s), sound_speed_m_s=float(case.loads.sound_speed_m_s),
+                friction_v_reg_m_s=float(case.friction_v_reg_m_s), gravity_m_s2=float(case.gravity_m_s2),
+                friction=_friction_to_dict(case.friction), contact=_contact_to_dict(case.contact))
+    spec["slippers"] = {k: [float(v) for v in np.asarray(getattr(sl, f))] for k, f in zip(SLIPPER_KEYS, SLIPPER_FIELDS)}
     if case.aero_fluctuation is not None:
+        if tr.aero_n is None:
+            raise ValueError("save_case: the case has an aero_fluctuation but its track has no aero process "
+                             "(track.aero_n); build the rail with AeroFluctuation.realise")
         fl = case.aero_fluctuation
-        spec["aero_fluctuation"] = {k: float(getattr(fl, k)) for k in AERO_FLUCTUATION_KEYS}
-    spec.pop("mount", None)
+        spec_fl = {k: float(getattr(fl, k)) for k in AERO_FLUCTUATION_KEYS}
+    length = _number(f"{template / 'case.json'}: track.length_m", tspec["track"]["length_m"])
+    ds, x0 = float(tr.ds_m), float(tr.x0_m)
+    seed = track_seed if track_seed is not None else tspec["track"].get("seed", 0)
+    seed = int(check_seeds([seed], "save_case: track_seed")[0])
+    track_spec = {} if case.spectrum is None else spectrum_to_dict(case.spectrum)
+    same = case.spectrum is not None and _same_leaves(
+        synthesised_track(case.spectrum, case.aero_fluctuation, seed, length, ds, x0), tr)
+    if track_seed is not None and not same:
+        raise ValueError(f"save_case: track_seed = {track_seed} does not reproduce the case's rail (the synthesis of "
+                         f"its spectrum with that seed on length_m = {length:g} m, ds_m = {ds:g} m, x0_m = {x0:g} m "
+                         "differs); leave track_seed out to save the rail's heights (track.csv)")
+    track_spec.update(length_m=length, ds_m=ds, x0_m=x0)
+    if same:
+        track_spec["seed"] = seed
+    else:
+        track_spec["profile_csv"] = TRACK_FILE
+    spec["track"] = track_spec
+    if case.aero_fluctuation is not None:
+        spec["aero_fluctuation"] = spec_fl
     if case.mount is not None:
         spec["mount"] = {k: (case.mount.accelerometer if k == "accelerometer" else float(getattr(case.mount, k)))
                          for k in MOUNT_KEYS}
-    spec["t_end_s"] = float(case.t_end_s)
-    spec["sound_speed_m_s"] = float(case.loads.sound_speed_m_s)
-    spec["friction_v_reg_m_s"] = float(case.friction_v_reg_m_s)
+    worn = not _same_leaves(case.wear, WearProfile.none())
+    if worn:
+        spec["wear_profile"] = WEAR_FILE
+    folder.mkdir(parents=True, exist_ok=True)
+    if wear_json is not None:
+        records.atomic_write_text(folder / "wear.json", wear_json)
+    if not same:
+        rail = {"height_m": np.asarray(tr.heights_m)}
+        if tr.aero_n is not None:
+            rail["aero_n"] = np.asarray(tr.aero_n.heights_m)
+        _write_columns(folder / TRACK_FILE, rail)
+    if worn:
+        _write_columns(folder / WEAR_FILE, {"s_m": np.asarray(case.wear.table.x),
+                                            "h_m": np.asarray(case.wear.table.ys)[:, 0]})
     L = case.loads
-    th = np.asarray(L.thrust.ys)
-    mp = np.asarray(L.mass_properties.ys)
-    ae = np.asarray(L.aero_table.ys)
-    records.atomic_write_csv(folder / "thrust.csv", np.c_[np.asarray(L.thrust.x), th[:, 0]], "t_s,thrust_N")
-    records.atomic_write_csv(folder / "mass.csv", np.c_[np.asarray(L.mass_properties.x), mp],
-                             "t_s,mass_kg,pitch_inertia_kg_m2")
-    records.atomic_write_csv(folder / "aero.csv", np.c_[np.asarray(L.aero_table.x), ae],
-                             "mach,lift_N,drag_N,pitch_moment_N_m")
+    th, mp, ae = (np.asarray(t.ys) for t in (L.thrust, L.mass_properties, L.aero_table))
+    _write_columns(folder / "thrust.csv", {"t_s": np.asarray(L.thrust.x), "thrust_N": th[:, 0]})
+    _write_columns(folder / "mass.csv", {"t_s": np.asarray(L.mass_properties.x), "mass_kg": mp[:, 0],
+                                         "pitch_inertia_kg_m2": mp[:, 1]})
+    _write_columns(folder / "aero.csv", {"mach": np.asarray(L.aero_table.x), "lift_N": ae[:, 0], "drag_N": ae[:, 1],
+                                         "pitch_moment_N_m": ae[:, 2]})
     records.atomic_write_text(folder / "case.json", json.dumps(spec, indent=2) + "\n")
+    stale = ["provenance.md"] + ([TRACK_FILE] if same else []) + ([] if worn else [WEAR_FILE]) + (
+        ["wear.json"] if wear_json is None else [])
+    for name in stale:
+        (folder / name).unlink(missing_ok=True)
     records.write_json(folder / "provenance.json", dict(written_by="jaxsled.case.save_case",
                                                         template=template.name),
                        records.provenance(folder, case.name))  # what wrote the folder; load_case reads case.json

@@ -323,6 +323,17 @@ def detrend(x_m, h_m):
     return h - a @ coef
 
 
+RAIL_RMS_MAX_M = 0.01  # a rail irregularity above 10 mm RMS is implausible (built-in rails: about 0.1-1 mm)
+
+
+def check_rail_rms(source, x_m, h_m):
+    """Refuse heights [m] whose RMS about their least-squares line exceeds RAIL_RMS_MAX_M (likely mm)."""
+    rms = float(np.sqrt(np.mean(detrend(x_m, h_m) ** 2)))
+    if rms > RAIL_RMS_MAX_M:
+        raise ValueError(f"{source}: height_m: RMS {rms:g} m after detrending; a rail irregularity above 10 mm RMS "
+                         "is implausible: are the heights in mm? (expected metres)")
+
+
 def load_profile_csv(path, ds_m=None, detrend_profile=True):
     """Load a measured rail profile from CSV with columns position_m, height_m; detrend; resample to a uniform grid.
 
@@ -354,10 +365,7 @@ def profile_from_samples(x_m, h_m, ds_m=None, detrend_profile=True, source="prof
     detrended = detrend(x, h)
     if detrend_profile:
         h = detrended
-    rms = float(np.sqrt(np.mean(detrended**2)))
-    if rms > 0.01:
-        raise ValueError(f"{source}: height_m: RMS {rms:g} m after detrending; a rail irregularity above 10 mm RMS "
-                         "is implausible: are the heights in mm? (expected metres)")
+    check_rail_rms(source, x, detrended)
     ds = med if ds_m is None else float(ds_m)
     if not ds > 0:
         raise ValueError(f"{source}: ds_m = {ds}; expected > 0")

@@ -6,6 +6,7 @@ Each raises ValueError naming the field, the offending value and what was expect
 from __future__ import annotations
 
 import difflib
+import io
 from pathlib import Path
 
 import numpy as np
@@ -95,13 +96,91 @@ def gap_m(name, values):
     return arr
 
 
-def read_csv_columns(path, columns):
-    """{column: 1-D float array} from a CSV file with a header row; a missing column is an error."""
+def within(name, values, lo=None, hi=None, unit="", low_hint="", high_hint="", rows=None):
+    """Finite 1-D float64 array whose entries lie in [lo, hi] (either bound may be None). The error
+    names the first value outside, where it is (rows[i], e.g. "thrust.csv line 7", else its index),
+    the range expected and the likely unit mistake (low_hint below lo, high_hint above hi)."""
+    arr = np.atleast_1d(np.asarray(values, dtype=np.float64))
+    low = (arr < lo) if lo is not None else np.zeros(arr.shape, bool)
+    high = (arr > hi) if hi is not None else np.zeros(arr.shape, bool)
+    idx = np.flatnonzero(low | high | ~np.isfinite(arr))
+    if idx.size:
+        i = int(idx[0])
+        at = f" at {rows[i]}" if rows is not None else f" at index {i}"
+        word, hint = ("below", low_hint) if low[i] else ("above", high_hint) if high[i] else ("outside", "")
+        want = (f"{lo:g} to {hi:g}" if lo is not None and hi is not None else
+                f"at least {lo:g}" if lo is not None else f"at most {hi:g}")
+        u = f" {unit}" if unit else ""
+        raise ValueError(f"{name}: {arr[i]:g}{u}{at} is {word} the plausible range; expected {want}{u}"
+                         + (f": {hint}" if hint else ""))
+    return arr
+
+
+BODY_OFFSET_M = 50.0  # |xi| of a slipper or body station [m]: a sled longer than 100 m is implausible (mm given as m)
+SLIPPER_DEPTH_M = 5.0  # |eta| of a slipper face from the centre of mass [m] (built-in -0.16 to -0.3 m)
+
+
+def read_csv_table(path, columns, finite=True, optional=()):
+    """({column: 1-D float array}, [line number of each row]) from a CSV file with a header row;
+    the optional columns are in the dict where the header has them.
+
+    Lines that are blank or start with '#' are skipped. A missing column, a row with more or fewer
+    cells than the header, a cell that is not a number and (with finite) a NaN or infinite cell are
+    errors naming the file, the line and its text."""
     path = Path(path)
-    with path.open() as f:
-        header = [c.strip() for c in f.readline().strip().split(",")]
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise ValueError(f"{path}: cannot read the CSV file ({err.strerror})") from None
+    lines = [(n, ln.strip()) for n, ln in enumerate(text.splitlines(), start=1)
+             if ln.strip() and not ln.lstrip().startswith("#")]
+    if not lines:
+        raise ValueError(f"{path}: empty; expected a header row {','.join(columns)} and rows of numbers")
+    header = [c.strip() for c in lines[0][1].split(",")]
     missing = [c for c in columns if c not in header]
     if missing:
         raise ValueError(f"{path.name}: missing column(s) {missing}; found {header}, expected {list(columns)}")
-    data = np.genfromtxt(path, delimiter=",", names=True, comments="#")
-    return {c: np.atleast_1d(data[c]) for c in columns}
+    body = lines[1:]
+    rows = [n for n, _ in body]
+    if not body:
+        raise ValueError(f"{path}: a header and no rows; expected rows of numbers under {header}")
+    try:  # the fast path (NumPy's parser rounds as float() does); any trouble: the diagnosis below
+        data = np.loadtxt(io.StringIO("\n".join(ln for _, ln in body)), delimiter=",", dtype=np.float64, ndmin=2)
+        if data.shape != (len(body), len(header)):
+            raise ValueError("shape")
+    except ValueError:
+        data = _diagnose_rows(path, header, body)
+    columns = tuple(columns) + tuple(c for c in optional if c in header)
+    out = {c: data[:, header.index(c)].copy() for c in columns}
+    if finite:
+        for c in columns:
+            bad = np.flatnonzero(~np.isfinite(out[c]))
+            if bad.size:
+                i = int(bad[0])
+                raise ValueError(f"{path}: {c}: value {out[c][i]} at index {i} is not finite (line {rows[i]}: "
+                                 f"{body[i][1]!r}); expected finite numbers")
+    return out, rows
+
+
+def _diagnose_rows(path, header, body):
+    """The rows of a CSV body [(line number, text)] as a float array, or the error naming the first bad line."""
+    numbers = []
+    for n, ln in body:
+        cells = [c.strip() for c in ln.split(",")]
+        if len(cells) != len(header):
+            raise ValueError(f"{path}: line {n}: {len(cells)} cells in {ln!r}; expected {len(header)}, one per "
+                             f"column of the header {header}")
+        vals = []
+        for col, cell in zip(header, cells):
+            try:
+                v = float(cell)
+            except ValueError:
+                raise ValueError(f"{path}: line {n}, column {col}: {cell!r} is not a number (line {ln!r})") from None
+            vals.append(v)
+        numbers.append(vals)
+    return np.array(numbers, dtype=np.float64).reshape(len(numbers), len(header))
+
+
+def read_csv_columns(path, columns):
+    """{column: 1-D float array} from a CSV file with a header row (checked as `read_csv_table`)."""
+    return read_csv_table(path, columns)[0]

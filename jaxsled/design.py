@@ -48,6 +48,15 @@ DEFAULT_BOUNDS = {  # SI bounds and scaling of each design variable
 }
 
 
+def _numeric(value):
+    """True for a number or a sequence of numbers (not strings)."""
+    try:
+        np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        return False
+    return not isinstance(value, (str, bytes))
+
+
 def split_name(name):
     """('gap_m', None) for a common variable 'gap_m'; ('gap_m', 1) for slipper 1's 'gap_m[1]'."""
     if name.endswith("]") and "[" in name:
@@ -79,6 +88,8 @@ class Space(eqx.Module):
             raise ValueError("Space: expected at least one design variable")
         if len(set(names)) != len(names):
             raise ValueError(f"Space: repeated design variables in {names}")
+        if bounds is not None:
+            validate.check_keys("Space.build: bounds", bounds, names)
         lo, hi, lg, base = [], [], [], {}
         for n in names:
             field, idx = split_name(n)
@@ -96,9 +107,14 @@ class Space(eqx.Module):
                 base[field] = values
             a, b, is_log = DEFAULT_BOUNDS[field]
             if bounds and n in bounds:
-                a, b = (float(v) for v in bounds[n])
+                pair = np.asarray(bounds[n], dtype=np.float64) if _numeric(bounds[n]) else None
+                if pair is None or pair.shape != (2,):
+                    raise ValueError(f"Space: bounds of {n} = {bounds[n]!r}; expected a pair (lower, upper) in SI")
+                a, b = (float(v) for v in pair)
             if not (np.isfinite(a) and np.isfinite(b) and 0 < a < b):
                 raise ValueError(f"Space: bounds of {n} = ({a}, {b}); expected 0 < lower < upper, finite")
+            if field == "gap_m":  # the gaps' plausibility (mm given as m) is validate.gap_m's
+                validate.gap_m(f"Space: bounds of {n}", [a, b])
             lo.append(a)
             hi.append(b)
             lg.append(is_log)
@@ -180,8 +196,8 @@ def fd_gradient(case, space, u, seeds, h=0.2, window=Window(), scheme=None, trac
     per-track difference has a spread that does not shrink with h and the SE falls as 1/h; the mean
     curve is smooth on the scale of 0.4 mm (docs/results.md, gap design), so the bias stays small."""
     t = time.perf_counter()
-    scheme = space.default_scheme(case) if scheme is None else scheme
     u = space.check_point(u, "fd_gradient")
+    scheme = space.default_scheme(case) if scheme is None else scheme
     k = u.size
     pts = np.concatenate([u + h * np.eye(k), u - h * np.eye(k)])
     res = montecarlo.evaluate(case, space.designs(pts), seeds, window, scheme, tracks)
@@ -203,8 +219,8 @@ def smoothed_gradient(case, space, u, seeds, sigma=0.2, directions=4, key=0, win
     is exact for a linear objective whatever the draw, and the antithetic pairs cancel the even
     terms. Standard error over tracks (directions are shared, so it is conditional on the draw)."""
     t = time.perf_counter()
-    scheme = space.default_scheme(case) if scheme is None else scheme
     u = space.check_point(u, "smoothed_gradient")
+    scheme = space.default_scheme(case) if scheme is None else scheme
     if directions < u.size:
         raise ValueError(f"smoothed_gradient: {directions} directions for {u.size} variables; expected at least {u.size}")
     eps = np.random.default_rng(key).standard_normal((directions, u.size))
@@ -266,8 +282,8 @@ def _pathwise_jit(case, space, u, window, tracks, scheme, horizon_s):
 def pathwise_gradient(case, space, u, seeds, window=Window(), scheme=None, tracks=None, horizon_s=None):
     """jax.grad of each track's window RMS, averaged over tracks (horizon_s: truncated back-propagation)."""
     t = time.perf_counter()
-    scheme = space.default_scheme(case) if scheme is None else scheme
     u = space.check_point(u, "pathwise_gradient")
+    scheme = space.default_scheme(case) if scheme is None else scheme
     tracks = montecarlo.window_tracks(case, window, np.atleast_1d(seeds)) if tracks is None else tracks
     (vals, codes), g = _pathwise_jit(case, space, jnp.asarray(u, dtype=jnp.float64), window, tracks, scheme,
                                      horizon_s)
@@ -356,17 +372,29 @@ def project(u):
     return optax.projections.projection_box(jnp.asarray(u), 0.0, 1.0)
 
 
-def _check_settings(u0, iterations, learning_rate, clip, b1=0.5):
+def _check_settings(u0, iterations, learning_rate, clip, b1=0.5, names=None, where="minimise"):
+    """The optimiser's settings, and u0 a finite point inside the unit box: a start outside it is
+    refused, not projected (the projection would move it to the bound silently); `names` name its
+    coordinates."""
     if not 0.0 <= b1 < 1.0:
-        raise ValueError(f"minimise: b1 = {b1}; expected Adam's first-moment decay in [0, 1)")
-    if not (isinstance(iterations, (int, np.integer)) and iterations >= 1):
-        raise ValueError(f"minimise: iterations = {iterations}; expected an integer >= 1")
+        raise ValueError(f"{where}: b1 = {b1}; expected Adam's first-moment decay in [0, 1)")
+    if isinstance(iterations, bool) or not (isinstance(iterations, (int, np.integer)) and iterations >= 1):
+        raise ValueError(f"{where}: iterations = {iterations}; expected an integer >= 1")
     for name, v in (("learning_rate", learning_rate), ("clip", clip)):
         if not (np.isfinite(v) and v > 0):
-            raise ValueError(f"minimise: {name} = {v}; expected a finite number > 0")
+            raise ValueError(f"{where}: {name} = {v}; expected a finite number > 0")
+    if not _numeric(u0):
+        raise TypeError(f"{where}: u0 = {u0!r}; expected a point of the unit box, one number per design variable")
     u0 = np.asarray(u0, dtype=np.float64)
     if u0.ndim != 1 or not np.all(np.isfinite(u0)):
-        raise ValueError(f"minimise: u0 = {u0.tolist()}; expected a finite 1-D point of the unit box")
+        raise ValueError(f"{where}: u0 = {u0.tolist()}; expected a finite 1-D point of the unit box")
+    outside = np.flatnonzero((u0 < 0.0) | (u0 > 1.0))
+    if outside.size:
+        i = int(outside[0])
+        label = f"u0[{i}]" + (f" ({names[i]})" if names is not None else "")
+        raise ValueError(f"{where}: {label} = {u0[i]:g}; expected a unit coordinate in [0, 1] (the design bounds; a "
+                         "start outside is not projected): give the start with space.start(case, ...) or "
+                         "space.to_unit(SI values), or widen the bounds (Space.build(..., bounds=...))")
 
 
 def minimise(estimate, u0, iterations=12, learning_rate=0.15, clip=1.0, callback=None, b1=0.5):
@@ -406,16 +434,22 @@ def optimise(case, space, u0, seeds, estimator="finite_difference", iterations=1
     Smoothed(sigma, directions), Pathwise(horizon_s)) or one of ESTIMATORS by name. Returns a list of per-iteration records (the design in SI
     and unit coordinates, objective and its standard error [g], gradient and its standard error)."""
     estimator = estimator_from(estimator)
-    scheme = space.default_scheme(case) if scheme is None else scheme  # once: one step for every iteration
+    if not isinstance(space, Space):
+        raise TypeError(f"optimise: space = {space!r} ({type(space).__name__}); expected a design.Space "
+                        "(Space.build(names, bounds, case))")
     if np.shape(u0) != (len(space.names),):
         raise ValueError(f"optimise: u0 has shape {np.shape(u0)}; expected ({len(space.names)},), one unit "
                          f"coordinate per design variable {space.names}")
-    _check_settings(u0, iterations, learning_rate, clip)
+    _check_settings(u0, iterations, learning_rate, clip, names=space.names, where="optimise")
     seeds = np.asarray(seeds)
     if seeds.ndim == 2 and seeds.shape[0] != iterations or seeds.ndim not in (1, 2):
         raise ValueError(f"optimise: seeds of shape {seeds.shape}; expected (tracks,) or (iterations = {iterations}, "
                          "tracks)")
     rows = seeds if seeds.ndim == 2 else seeds[None]
+    for i, row in enumerate(rows):  # each iteration's estimate is a sample over its tracks
+        montecarlo.check_sample_seeds(row, "optimise" if seeds.ndim == 1 else f"optimise: iteration {i}")
+    montecarlo.check_window(case, window, "optimise")
+    scheme = space.default_scheme(case) if scheme is None else scheme  # once: one step for every iteration
     tracks = [montecarlo.window_tracks(case, window, r) for r in rows]
     history = []
 

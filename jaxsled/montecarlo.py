@@ -45,19 +45,30 @@ class Window(eqx.Module):
         if t < 0 or v <= 0 or m <= 0:
             raise ValueError(f"Window: t_s = {t} s, vx_m_s = {v} m/s, margin_m = {m} m; expected t_s >= 0, a speed > 0 "
                              "and a margin > 0 (the rail segment starts margin_m behind the sled)")
+        if v > solve.MAX_SPEED_M_S:
+            raise ValueError(f"Window.vx_m_s = {v:g} m/s; expected a sled's speed, at most {solve.MAX_SPEED_M_S:g} m/s "
+                             "(a rocket sled tops out below 3 km/s)" + (": this looks like km/h" if v < 3.6 *
+                                                                         solve.MAX_SPEED_M_S else ""))
         if not 0 <= st < d:
             raise ValueError(f"Window: settle_s = {st} s, duration_s = {d} s; expected 0 <= settle_s < duration_s")
 
     @classmethod
     def centred(cls, ts, vx, centre_m_s=1700.0, duration_s=0.2, settle_s=0.02, margin_m=20.0):
         """The window whose scored part is centred in time on the moment a run's speed vx(ts) [m/s] passes centre_m_s."""
-        ts, vx = np.asarray(ts, dtype=float), np.asarray(vx, dtype=float)
+        ts = validate.increasing("Window.centred: ts", ts)
+        vx = validate.finite_array("Window.centred: vx", vx, min_size=2)
+        if vx.shape != ts.shape:
+            raise ValueError(f"Window.centred: vx has shape {vx.shape} for ts of {ts.shape}; expected one speed per time")
         if not (vx[0] < centre_m_s < vx.max()):
             raise ValueError(f"Window.centred: centre_m_s = {centre_m_s}; expected a speed the run passes "
                              f"({vx[0]:.1f}-{vx.max():.1f} m/s)")
         i = int(np.argmax(vx >= centre_m_s))  # first sample at or above the centre speed
         t_mid = float(np.interp(centre_m_s, vx[i - 1:i + 1], ts[i - 1:i + 1]))
         t0 = t_mid - settle_s - 0.5 * (duration_s - settle_s)
+        if t0 < ts[0] or t0 + duration_s > ts[-1]:  # np.interp would hold the end speeds
+            raise ValueError(f"Window.centred: the window centred on {centre_m_s} m/s runs {t0:.4f}-{t0 + duration_s:.4f} s, "
+                             f"beyond the run ({ts[0]:g}-{ts[-1]:g} s); expected a centre speed the run passes "
+                             f"{0.5 * duration_s:g} s from either end (or a shorter window)")
         return cls(t0, float(np.interp(t0, ts, vx)), duration_s, settle_s, margin_m)
 
 
@@ -143,6 +154,37 @@ def check_segments(case, window, tracks, n_expected):
         raise ValueError(f"evaluate: a track segment ends at {np.min(end):.1f} m; the window ({window.duration_s} s "
                          f"at {window.vx_m_s} m/s) needs the rail to at least {need:.1f} m (window_length_m gives "
                          f"{window_length_m(window):.0f} m from -margin_m)")
+
+
+def check_sample_seeds(seeds, where, standard_error=True):
+    """Track seeds of a Monte-Carlo sample (`track.check_seeds`), distinct (a repeated seed repeats its
+    rail and understates the standard error) and, for a standard error, at least two (one gives NaN);
+    standard_error=False allows one seed on purpose (a chunk of a larger sample, a timing)."""
+    seeds = check_seeds(seeds, f"{where}: seeds")
+    values, counts = np.unique(seeds, return_counts=True)
+    if np.any(counts > 1):
+        k = int(np.flatnonzero(counts > 1)[0])
+        raise ValueError(f"{where}: seed {values[k]} appears {counts[k]} times in seeds {seeds.tolist()[:12]}; expected "
+                         "distinct seeds (a repeated seed repeats its rail: the standard error would be understated)")
+    if standard_error and seeds.size < 2:
+        raise ValueError(f"{where}: one seed {seeds.tolist()} gives no standard error (it would be NaN); expected at "
+                         "least two distinct seeds, or standard_error=False for per-seed values alone (a chunk of a "
+                         "larger sample, a timing)")
+    return seeds
+
+
+def check_window(case, window, where):
+    """A Window (TypeError otherwise) that ends within the case's run: its mass, thrust and aero are
+    tables of time, held past their ends, so a window after t_end_s would score a run that never was."""
+    if not isinstance(window, Window):
+        raise TypeError(f"{where}: window = {window!r} ({type(window).__name__}); expected a montecarlo.Window "
+                        "(e.g. Window(), Window(duration_s=0.03, settle_s=0.01) or Window.centred(ts, vx))")
+    end, t_end = float(window.t_s) + float(window.duration_s), float(np.max(np.asarray(case.t_end_s)))
+    if end > t_end:
+        raise ValueError(f"{where}: window.t_s = {float(window.t_s):g} s with duration_s = {float(window.duration_s):g} s "
+                         f"ends at {end:g} s, after the case's run (t_end_s = {t_end:g} s); expected a window within "
+                         "the run (t_s is the time since ignition in seconds)")
+    return window
 
 
 def window_start(case, window, track):
@@ -251,7 +293,7 @@ def default_scheme(case, designs=None, spectra=None):
 
 
 def evaluate(case, designs=None, seeds=range(32), window=Window(), scheme=None, tracks=None, spectra=None,
-             devices=None):
+             devices=None, standard_error=True):
     """RMS front a_y [g] of `window` for every design point x every track seed, with common random numbers.
 
     designs: {field: (D,) or (D, n_slippers)} over DESIGN_FIELDS (None: the case as it is, D = 1).
@@ -261,9 +303,14 @@ def evaluate(case, designs=None, seeds=range(32), window=Window(), scheme=None, 
     over the design x track pairs, split over `devices` (default: all local devices; see
     `jaxsled.sharding`). A (design, track, window, scheme) gives the same bits in any batch, chunk
     or order, on one CPU host device or two (tests/test_montecarlo.py; see `_grid`).
+    seeds: distinct, at least two for the standard error (`check_sample_seeds`); standard_error=False
+    allows one (se_g is then NaN): per-seed values alone, as a chunk of a larger sample.
     """
     designs, n_designs = check_designs(case, designs)
-    seeds = np.atleast_1d(np.asarray(seeds))
+    seeds = check_sample_seeds(seeds, "montecarlo.evaluate", standard_error)
+    check_window(case, window, "montecarlo.evaluate")
+    if scheme is not None:
+        solve.check_scheme(scheme, "montecarlo.evaluate")
     n_spectra = 1 if spectra is None else len(spectra)
     if tracks is not None and spectra is not None:
         raise ValueError("evaluate: pass tracks or spectra, not both")
@@ -298,6 +345,7 @@ def evaluate(case, designs=None, seeds=range(32), window=Window(), scheme=None, 
     return MCResult(values, m_k.mean(axis=1), np.sqrt(np.sum(se_k**2, axis=1)) / n_spectra, seeds, spectrum_index)
 
 
-def window_rms_g(case, window, seeds, scheme=None, tracks=None):
-    """RMS front a_y [g] of each seed's window for the case as it is (NumPy array)."""
-    return evaluate(case, None, seeds, window, scheme, tracks).values_g[0]
+def window_rms_g(case, window, seeds, scheme=None, tracks=None, standard_error=True):
+    """RMS front a_y [g] of each seed's window for the case as it is (NumPy array): a sample, so
+    distinct seeds, at least two unless standard_error=False (see `evaluate`)."""
+    return evaluate(case, None, seeds, window, scheme, tracks, standard_error=standard_error).values_g[0]

@@ -9,12 +9,17 @@ Schemes (solver + step control) offered:
   controller and a step cap (uncapped controllers step over impacts);
 - `implicit(solver, ...)`: the Kvaerno implicit solvers with the same capped PID control.
 Failures (max_steps, a non-finite state, a solver error, leaving the track profile) raise
-`SimulationError`; nothing is returned quietly.
+`SimulationError`; nothing is returned quietly. The arguments are checked in NumPy before any
+compile (`check_scheme`, `check_save`, `check_max_steps`, `check_start_state`, the constructors'
+tolerances and steps): a wrong type is a TypeError naming the argument and what to pass instead.
 """
 
 from __future__ import annotations
 
+import abc
+import dataclasses
 import math
+import numbers
 from typing import ClassVar
 
 import diffrax
@@ -23,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import dynamics
+from . import dynamics, validate
 from .dynamics import slots, state_size
 
 
@@ -132,7 +137,18 @@ class Scheme(eqx.Module):
         return int(math.ceil(4 * duration_s / self.dtmax_s)) + 1000
 
 
+def _number(where, name, value, unit=""):
+    """value as a float, or a TypeError naming the argument: a real number or a 0-d array of one (not a
+    bool, a string or a longer array)."""
+    if isinstance(value, (np.ndarray, jax.Array)) and value.ndim == 0 and value.dtype.kind in "iuf":
+        return float(value)
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{where}: {name} = {value!r} ({type(value).__name__}); expected a number{unit}")
+    return float(value)
+
+
 def _fixed(solver, name, dt_s, dtype):
+    _number(f"solve.{name}", "dt_s", dt_s, " (the step in seconds, e.g. 1e-5)")
     label = f"{name}(dt={dt_s:g})" if dtype == "float64" else f"{name}(dt={dt_s:g},{dtype})"
     return Scheme(solver, diffrax.ConstantStepSize(), dt_s, label, fixed_dt_s=dt_s, dtype=dtype)
 
@@ -148,9 +164,27 @@ def symplectic_euler(dt_s, dtype="float64"):
     return _fixed(SymplecticEuler(), "symplectic_euler", dt_s, dtype)
 
 
+def _controlled(where, solver, kind, rtol, atol, dtmax_s):
+    """Checked settings of a PID-controlled scheme: a diffrax solver of `kind` with an error estimate,
+    tolerances finite and > 0, dtmax_s a number (its range is the Scheme's check)."""
+    if not isinstance(solver, kind):
+        raise TypeError(f"{where}: solver = {solver!r} ({type(solver).__name__}); expected a diffrax solver instance "
+                        f"with an error estimate ({kind.__name__}), e.g. " + ("diffrax.Kvaerno5()" if kind is
+                        diffrax.AbstractImplicitSolver else "diffrax.Tsit5() or diffrax.Dopri5()"))
+    if not isinstance(solver, diffrax.AbstractAdaptiveSolver):
+        raise TypeError(f"{where}: solver {type(solver).__name__} has no error estimate; expected an adaptive "
+                        "diffrax solver for PID control (or a fixed step: solve.rk4(dt_s))")
+    for name, v in (("rtol", rtol), ("atol", atol)):
+        if not (math.isfinite(_number(where, name, v)) and v > 0):
+            raise ValueError(f"{where}: {name} = {v}; expected a finite tolerance > 0 (e.g. {name} = "
+                             f"{1e-6 if name == 'rtol' else 1e-9:g})")
+    _number(where, "dtmax_s", dtmax_s, " (the step cap in seconds, e.g. 2e-5)")
+
+
 def adaptive(solver=None, rtol=1e-6, atol=1e-9, dtmax_s=2e-5):
     """An explicit diffrax solver (default Tsit5) with PID control capped at dtmax_s [s]."""
     solver = diffrax.Tsit5() if solver is None else solver
+    _controlled("solve.adaptive", solver, diffrax.AbstractAdaptiveSolver, rtol, atol, dtmax_s)
     ctrl = diffrax.PIDController(rtol=rtol, atol=atol, dtmax=dtmax_s)
     return Scheme(solver, ctrl, dtmax_s / 4, f"{type(solver).__name__.lower()}(rtol={rtol:g},dtmax={dtmax_s:g})",
                   dtmax_s=dtmax_s)
@@ -159,6 +193,7 @@ def adaptive(solver=None, rtol=1e-6, atol=1e-9, dtmax_s=2e-5):
 def implicit(solver=None, rtol=1e-6, atol=1e-9, dtmax_s=2e-5):
     """An implicit Kvaerno solver (default Kvaerno5) with PID control capped at dtmax_s [s]."""
     solver = diffrax.Kvaerno5() if solver is None else solver
+    _controlled("solve.implicit", solver, diffrax.AbstractImplicitSolver, rtol, atol, dtmax_s)
     ctrl = diffrax.PIDController(rtol=rtol, atol=atol, dtmax=dtmax_s)
     return Scheme(solver, ctrl, dtmax_s / 4, f"{type(solver).__name__.lower()}(rtol={rtol:g},dtmax={dtmax_s:g})",
                   dtmax_s=dtmax_s)
@@ -221,14 +256,25 @@ class Solution(eqx.Module):
     scheme: str = eqx.field(static=True)
 
 
-class SaveSteps(eqx.Module):
+class AbstractSave(eqx.Module):
+    """What a solve saves: `saveat(t0, t1)` gives the diffrax.SaveAt."""
+
+    @abc.abstractmethod
+    def saveat(self, t0, t1):
+        """The diffrax.SaveAt for a solve from t0 to t1."""
+
+
+SAVES = "solve.SaveSteps(), solve.SaveStepsFn(fn), solve.SaveTimes(ts) or solve.SaveEnd()"
+
+
+class SaveSteps(AbstractSave):
     """Save the state at every accepted step (for whole-run analysis)."""
 
     def saveat(self, t0, t1):
         return diffrax.SaveAt(t0=True, steps=True)
 
 
-class SaveStepsFn(eqx.Module):
+class SaveStepsFn(AbstractSave):
     """Save fn(t, y, case) at every accepted step (a few outputs instead of the whole state)."""
 
     fn: object = eqx.field(static=True)
@@ -237,16 +283,24 @@ class SaveStepsFn(eqx.Module):
         return diffrax.SaveAt(steps=True, fn=self.fn)
 
 
-class SaveTimes(eqx.Module):
-    """Save the state at given times [s] (for windows: RMS from the integrated state)."""
+class SaveTimes(AbstractSave):
+    """Save the state at given times [s] (for windows: RMS from the integrated state): concrete
+    times are checked finite, 1-D and strictly increasing (`simulate` checks them within its span)."""
 
     ts: jax.Array
+
+    def __check_init__(self):
+        if isinstance(self.ts, jax.core.Tracer):
+            return  # traced times (a window's, inside a compiled batch) are built from checked ones
+        ts = validate.finite_array("SaveTimes.ts", self.ts)
+        if ts.size >= 2:
+            validate.increasing("SaveTimes.ts", ts)
 
     def saveat(self, t0, t1):
         return diffrax.SaveAt(ts=self.ts)
 
 
-class SaveEnd(eqx.Module):
+class SaveEnd(AbstractSave):
     """Save only the final state."""
 
     def saveat(self, t0, t1):
@@ -319,9 +373,105 @@ def check(ts, ys, result, case, t1_s, what="simulation"):
         raise SimulationError(f"{what}: the rear slipper was at x = {np.min(x_start):.2f} m, before the track "
                               f"profile starts ({np.min(np.asarray(case.track.x0_m)):.2f} m); supply a longer profile")
     lift_off = np.abs(yv[..., dynamics.Y]).max()
-    bound = 0.5 + float(np.max(np.asarray(case.slippers.gap_m)))
+    bound = lift_off_bound_m(case)
     if lift_off > bound:
         raise SimulationError(f"{what}: the sled left the rail (|y| = {lift_off:.3f} m > {bound:.3f} m)")
+
+
+def lift_off_bound_m(case):
+    """|y_c| [m] beyond which the sled has left the rail: 0.5 m plus the largest gap (`check`; a start
+    state beyond it is refused)."""
+    return 0.5 + float(np.max(np.asarray(case.slippers.gap_m)))
+
+
+MAX_SPEED_M_S = 4000.0  # a rocket sled tops out below 3 km/s (the record: 2868 m/s, Holloman 2003; dang2022
+# reaches 1870 m/s): a speed above 4 km/s is a unit mistake (km/h), not a run; the bound of every speed read in
+MAX_PITCH_RAD = 0.2  # 11 deg: 0.56 m of height at the 2.8 m lever arm of the built-in slippers, beyond the
+# lift-off bound of `check` (0.5 m + gap); a pitch of a few degrees given as radians (1 for 1 deg) is refused
+STATE_NAMES = ("x (track position [m])", "vx (speed along the track [m/s])", "y_c (height above the rail top [m])",
+               "vy (heave rate [m/s])", "theta (pitch [rad])", "omega (pitch rate [rad/s])",
+               "I_ay2 (integral of the squared front a_y [m^2/s^3])")
+
+
+def check_start_state(case, y0, what="simulate"):
+    """A start state of the case, checked in NumPy before any compile: its shape, finite slots, a speed
+    in 0-MAX_SPEED_M_S, the slippers on the track profile and within the lift-off bound of the rail,
+    a plausible pitch and I_ay2 >= 0; the error names the slot (dynamics' layout)."""
+    n = state_size(case)
+    try:
+        y = np.asarray(y0, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise TypeError(f"{what}: y0 = {y0!r}; expected {n} numbers (the state: {', '.join(STATE_NAMES)})") from err
+    if y.shape != (n,):
+        raise ValueError(f"{what}: y0 has shape {y.shape}; expected ({n},)"
+                         + ("" if n == dynamics.STATE_SIZE else " (7 slots, then each slipper's deflection and rate)"))
+    names = STATE_NAMES + tuple(f"slipper {j}'s {k}" for k in ("deflection [m]", "deflection rate [m/s]")
+                                for j in range((n - dynamics.STATE_SIZE) // 2))
+    bad = np.flatnonzero(~np.isfinite(y))
+    if bad.size:
+        i = int(bad[0])
+        raise ValueError(f"{what}: y0[{i}], {names[i]}, = {y[i]}; expected a finite number")
+    v = y[dynamics.VX]
+    if not 0.0 <= v <= MAX_SPEED_M_S:
+        raise ValueError(f"{what}: y0[{dynamics.VX}], {names[dynamics.VX]}, = {v:g} m/s; expected 0-{MAX_SPEED_M_S:g} "
+                         "m/s (the sled runs forward, and a rocket sled tops out below 3 km/s)"
+                         + (": this looks like km/h" if v > MAX_SPEED_M_S else ""))
+    xi = np.asarray(case.slippers.xi_m)
+    tr = case.track  # in NumPy: an eager JAX operation would compile
+    x0 = np.asarray(tr.x0_m, dtype=np.float64)
+    x0, x1 = float(np.min(x0)), float(np.max(x0 + np.asarray(tr.ds_m) * (np.shape(tr.heights_m)[-1] - 1)))
+    lo, hi = y[dynamics.X] + xi.min(), y[dynamics.X] + xi.max()
+    if lo < x0 or hi > x1:
+        raise ValueError(f"{what}: y0[{dynamics.X}], {names[dynamics.X]}, = {y[dynamics.X]:g} m puts the slippers at "
+                         f"{lo:.2f}-{hi:.2f} m, off the track profile ({x0:.2f}-{x1:.2f} m); expected a start on the rail")
+    bound = lift_off_bound_m(case)
+    if abs(y[dynamics.Y]) > bound:
+        raise ValueError(f"{what}: y0[{dynamics.Y}], {names[dynamics.Y]}, = {y[dynamics.Y]:g} m; expected within "
+                         f"+-{bound:.3f} m of the rail (beyond it the sled has left the rail): heights are in metres, "
+                         "e.g. 1e-3")
+    if abs(y[dynamics.TH]) > MAX_PITCH_RAD:
+        raise ValueError(f"{what}: y0[{dynamics.TH}], {names[dynamics.TH]}, = {y[dynamics.TH]:g} rad; expected "
+                         f"|theta| <= {MAX_PITCH_RAD} rad (the slippers would be off the rail): degrees given as radians?")
+    if y[dynamics.AY2] < 0:
+        raise ValueError(f"{what}: y0[{dynamics.AY2}], {names[dynamics.AY2]}, = {y[dynamics.AY2]:g}; expected >= 0 "
+                         "(an integral of a square; 0 at the start of a run)")
+    return y
+
+
+def check_scheme(scheme, what):
+    """scheme, a solve.Scheme, or a TypeError naming the constructors (a name such as "rk4" is not one)."""
+    if not isinstance(scheme, Scheme):
+        raise TypeError(f"{what}: scheme = {scheme!r} ({type(scheme).__name__}); expected a solve.Scheme: "
+                        "solve.rk4(dt_s), solve.symplectic_euler(dt_s), solve.adaptive(...), solve.implicit(...) or "
+                        "solve.default_scheme(case) (None: the default)")
+    return scheme
+
+
+def check_max_steps(max_steps, scheme, duration_s, what):
+    """max_steps, an integer >= 1 and, for a fixed step, at least the steps the span takes."""
+    if isinstance(max_steps, bool) or not isinstance(max_steps, numbers.Integral):
+        raise TypeError(f"{what}: max_steps = {max_steps!r} ({type(max_steps).__name__}); expected an integer "
+                        "(None: the scheme's bound for the span)")
+    if max_steps < 1:
+        raise ValueError(f"{what}: max_steps = {max_steps}; expected an integer >= 1 (None: the scheme's bound)")
+    if scheme.fixed_dt_s is not None:
+        need = math.floor(duration_s / scheme.fixed_dt_s * (1 - 1e-9))  # a lower bound of the steps taken
+        if max_steps < need:
+            raise ValueError(f"{what}: max_steps = {max_steps} for {duration_s:g} s at a fixed step of "
+                             f"{scheme.fixed_dt_s:g} s; expected at least {need} (None: the scheme's bound)")
+    return int(max_steps)
+
+
+def check_save(save, t0_s, t1_s, what):
+    """save, an AbstractSave (TypeError naming the Save classes otherwise); SaveTimes' times within [t0_s, t1_s]."""
+    if not isinstance(save, AbstractSave):
+        raise TypeError(f"{what}: save = {save!r} ({type(save).__name__}); expected {SAVES} (None: every step)")
+    if isinstance(save, SaveTimes) and not isinstance(save.ts, jax.core.Tracer):
+        ts = np.atleast_1d(np.asarray(save.ts, dtype=np.float64))
+        if ts.min() < t0_s or ts.max() > t1_s:
+            raise ValueError(f"{what}: save times {ts.min():g}-{ts.max():g} s; expected times within the span "
+                             f"[t0_s, t1_s] = [{t0_s:g}, {t1_s:g}] s")
+    return save
 
 
 def bucket_steps(n):
@@ -329,17 +479,23 @@ def bucket_steps(n):
     return 1 << max(int(n) - 1, 1).bit_length()
 
 
-def _run_settings(case, scheme, t0_s, t1_s, what):
-    """(scheme, t1_s) of a whole run, checked: the default scheme, t1_s = t_end_s by default, float64."""
-    scheme = default_scheme(case) if scheme is None else scheme
+def _span(case, t0_s, t1_s, what):
+    """t1_s of a whole run (t_end_s by default), checked with t0_s: numbers, finite, t1_s > t0_s."""
+    t1_s = case.t_end_s if t1_s is None else t1_s
+    t0_s, t1_s = _number(what, "t0_s", t0_s, " [s]"), _number(what, "t1_s", t1_s, " [s]")
+    if not (math.isfinite(t0_s) and math.isfinite(t1_s) and t1_s > t0_s):
+        raise ValueError(f"{what}: t0_s = {t0_s}, t1_s = {t1_s}; expected finite times with t1_s > t0_s")
+    return t1_s
+
+
+def _run_scheme(case, scheme, what):
+    """The scheme of a whole run, checked: a Scheme (the default one for None) in float64."""
+    scheme = default_scheme(case) if scheme is None else check_scheme(scheme, what)
     if scheme.dtype != "float64":
         raise ValueError(f"{what}: scheme {scheme.name} in {scheme.dtype}; expected float64 for a run from t0_s "
                          "(a whole run's kilometres of position lose millimetres in float32); float32 is for "
                          "Monte-Carlo windows (montecarlo.evaluate), whose positions are window-local")
-    t1_s = case.t_end_s if t1_s is None else t1_s
-    if not (math.isfinite(t0_s) and math.isfinite(t1_s) and t1_s > t0_s):
-        raise ValueError(f"{what}: t0_s = {t0_s}, t1_s = {t1_s}; expected finite times with t1_s > t0_s")
-    return scheme, t1_s
+    return scheme
 
 
 def simulate(case, t0_s=0.0, t1_s=None, y0=None, scheme=None, save=None, adjoint=None, progress=False,
@@ -351,12 +507,16 @@ def simulate(case, t0_s=0.0, t1_s=None, y0=None, scheme=None, save=None, adjoint
     progress=True shows a progress bar on stderr (`progress_meter`); max_steps defaults to
     the scheme's bound for the span (`Scheme.max_steps`).
     """
-    scheme, t1_s = _run_settings(case, scheme, t0_s, t1_s, "simulate")
-    save = SaveSteps() if save is None else save
+    if scheme is not None:  # every check before the default scheme's few JAX operations and the compile
+        check_scheme(scheme, "simulate")
+    t1_s = _span(case, t0_s, t1_s, "simulate")
+    save = SaveSteps() if save is None else check_save(save, t0_s, t1_s, "simulate")
+    if y0 is not None:
+        check_start_state(case, y0, "simulate")
+    scheme = _run_scheme(case, scheme, "simulate")
     y0 = dynamics.rest_state(case) if y0 is None else jnp.asarray(y0, dtype=jnp.float64)
-    if y0.shape != (state_size(case),):
-        raise ValueError(f"simulate: y0 has shape {y0.shape}; expected ({state_size(case)},)")
-    n = scheme.max_steps(t1_s - t0_s) if max_steps is None else int(max_steps)
+    n = scheme.max_steps(t1_s - t0_s) if max_steps is None else check_max_steps(max_steps, scheme, t1_s - t0_s,
+                                                                                "simulate")
     if max_steps is None and not isinstance(save, SaveSteps):
         n = bucket_steps(n)  # spans of similar length share one compiled solve
     # times as arrays, so a new span reuses the compiled solve (max_steps stays static: it sizes buffers)
@@ -384,6 +544,31 @@ def _as_arrays(case):
     return jax.tree.map(lambda x: jnp.asarray(x, dtype=jnp.float64) if isinstance(x, float) else x, case)
 
 
+def first_difference(a, b, path=""):
+    """Where two cases first differ for a batch, e.g. 'slippers.gap_m: shape (3,) against (2,)': the
+    pytree path (Module fields, sequence indices, dict keys) and what differs (a type, a shape, a
+    static value); None where they agree (arrays of one shape agree, whatever their values)."""
+    where = path or "the case"
+    if eqx.is_array(a) and eqx.is_array(b):
+        return None if np.shape(a) == np.shape(b) else f"{where}: shape {np.shape(a)} against {np.shape(b)}"
+    if type(a) is not type(b):
+        return f"{where}: {type(a).__name__} against {type(b).__name__}"
+    if isinstance(a, eqx.Module):
+        pairs = [(getattr(a, f.name), getattr(b, f.name), f"{path}.{f.name}" if path else f.name)
+                 for f in dataclasses.fields(a)]
+    elif isinstance(a, (list, tuple)):
+        if len(a) != len(b):
+            return f"{where}: {len(a)} entries against {len(b)}"
+        pairs = [(x, y, f"{path}[{k}]") for k, (x, y) in enumerate(zip(a, b))]
+    elif isinstance(a, dict):
+        if a.keys() != b.keys():
+            return f"{where}: keys {sorted(a)} against {sorted(b)}"
+        pairs = [(a[k], b[k], f"{path}[{k!r}]") for k in a]
+    else:
+        return None if eqx.tree_equal(a, b) is True else f"{where}: {repr(a)[:60]} against {repr(b)[:60]}"
+    return next((d for d in (first_difference(x, y, p) for x, y, p in pairs) if d), None)
+
+
 WHOLE_RUN_BATCH = 8  # whole runs a caller puts in one simulate_many call: 0.4 GB of saved steps for dang2022
 
 
@@ -400,18 +585,24 @@ def simulate_many(cases, t0_s=0.0, t1_s=None, scheme=None, devices=None):
     chaotically, beyond a few milliseconds: compare their statistics, not their trajectories."""
     from . import sharding
 
+    if isinstance(cases, eqx.Module) or isinstance(cases, (str, bytes)):
+        raise TypeError(f"simulate_many: cases = a {type(cases).__name__}; expected a list of cases (simulate for one)")
     cases = [_as_arrays(c) for c in cases]
     if not cases:
         raise ValueError("simulate_many: no cases; expected at least one")
-    scheme, t1_s = _run_settings(cases[0], scheme, t0_s, t1_s, "simulate_many")
+    if scheme is not None:
+        check_scheme(scheme, "simulate_many")
+    t1_s = _span(cases[0], t0_s, t1_s, "simulate_many")
     parts = [eqx.partition(c, eqx.is_array) for c in cases]
     static = parts[0][1]
     signature = lambda arr: (jax.tree.structure(arr), [np.shape(a) for a in jax.tree.leaves(arr)])  # noqa: E731
     for i, (arr, st) in enumerate(parts[1:], 1):
         if not eqx.tree_equal(st, static) or signature(arr) != signature(parts[0][0]):
-            raise ValueError(f"simulate_many: case {i} differs from case 0 in its structure, its static fields or "
-                             "the shape of an array (a rail or table of another length); expected one sled on "
-                             "rails and tables of one grid")
+            raise ValueError(f"simulate_many: case {i} differs from case 0 at "
+                             f"{first_difference(cases[0], cases[i]) or 'a static field'}; "
+                             "expected one sled on rails and tables of one grid (the same structure, static fields "
+                             "and array shapes)")
+    scheme = _run_scheme(cases[0], scheme, "simulate_many")  # after the checks: its step takes a few JAX operations
     arrays = jax.tree.map(lambda *a: jnp.stack(a), *(arr for arr, _ in parts))
     n = scheme.max_steps(t1_s - t0_s)
     t0, t1 = jnp.asarray(t0_s, dtype=jnp.float64), jnp.asarray(t1_s, dtype=jnp.float64)

@@ -11,8 +11,11 @@ the data come from). Columns, SI units in the names:
   optional, in g or m/s^2 as the name says).
 
 Every value must be finite (a gap in the record is a separate file, not a NaN); unknown columns are
-errors with a did-you-mean, and values that look like the wrong unit (times in ms, speeds in km/h,
-displacements in km) are errors naming the likely mistake.
+errors with a did-you-mean, and values that are not a sled run's are errors naming the likely
+mistake: times in ms (a span over MAX_RECORD_S) or offset (a start long before ignition or an end
+past MAX_RECORD_S: subtract the ignition time), speeds in km/h (above solve.MAX_SPEED_M_S) or km/s,
+displacements in km or mm, x_m and vx_m_s that disagree (the ratio names the unit) or run
+backwards (reversed positions), |a_y| above MAX_AY_G.
 
 The statistics are those of `analysis.summarise` for a simulation, under the same names: time of
 the maximum velocity, maximum displacement and velocity (Table 2), RMS a_y in +-25 m/s speed
@@ -59,8 +62,59 @@ class TestSeries(eqx.Module):
                 f"{'' if self.ay_front_m_s2 is None else ', with a_y'}; derived {self.derived or 'nothing'})")
 
 
+MAX_RECORD_S = 100.0  # a rocket-sled record lasts seconds (dang2022's run: 9.5 s; with its coast and braking
+# well under a minute): a record spanning more is in milliseconds; one ending later is offset in time
+PRE_TRIGGER_S = 10.0  # recorders start before ignition, but not minutes before: an earlier start is an offset
+MAX_AY_G = 1e4  # |a_y| bound [g]: the paper's peaks are a few hundred g (264 g in the shipped example) and sled
+# accelerometers are rated to a few thousand; 1e4 g is no measurement but a unit mistake or raw counts
+MIN_MEAN_ACCEL_M_S2 = 1.0  # a rocket sled gains speed at tens of m/s^2 (dang2022: 197 m/s^2 on average)
+MOVING_M_S = 5.0  # a speed change beyond the radar's noise (0.5 m/s RMS in the shipped example)
+
+
 def from_arrays(t_s, x_m=None, vx_m_s=None, ay_front_m_s2=None, source="arrays"):
-    """A checked TestSeries from arrays (SI); see the module docstring for the checks."""
+    """A checked TestSeries from arrays (SI); see the module docstring for the checks.
+
+    The checks run in an order that gives each mistake its own message: the times (sorted, in
+    seconds, since ignition), then each column's unit and plausibility, then the agreement of
+    x_m with the integrated vx_m_s, the sense of travel, and a_y."""
+    t = _check_times(source, t_s)
+    if x_m is None and vx_m_s is None:
+        raise ValueError(f"{source}: neither x_m nor vx_m_s; expected at least one radar column")
+    x = None if x_m is None else _finite(source, "x_m", x_m, t.size)
+    v = None if vx_m_s is None else _finite(source, "vx_m_s", vx_m_s, t.size)
+    top = solve.MAX_SPEED_M_S
+    if v is not None and np.max(np.abs(v)) > top:
+        raise ValueError(f"{source}: vx_m_s reaches {np.max(np.abs(v)):g}; above {top:g} m/s is implausible for a "
+                         "rocket sled (they top out below 3 km/s): this looks like km/h (vx_m_s is in m/s)")
+    step = np.diff(t)
+    derived = []
+    if v is None:
+        v = np.gradient(x, t)
+        derived.append("vx_m_s from x_m")
+        if np.max(np.abs(v)) > top:
+            raise ValueError(f"{source}: x_m changes at up to {np.max(np.abs(v)):g} m/s; above {top:g} m/s is "
+                             "implausible for a rocket sled: this looks like millimetres (x_m is in metres)")
+    if x is None:
+        x = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * step)])
+        derived.append("x_m from vx_m_s (x = 0 at the first sample)")
+    elif vx_m_s is not None:  # both given: they must agree
+        _check_agreement(source, t, x, v)
+    speed_from = "x_m" if vx_m_s is None else "vx_m_s"
+    _check_travel(source, t, v, speed_from)
+    a = None if ay_front_m_s2 is None else _finite(source, "ay_front", ay_front_m_s2, t.size)
+    if a is not None and np.max(np.abs(a)) > MAX_AY_G * G_M_S2:
+        k = int(np.argmax(np.abs(a)))
+        raise ValueError(f"{source}: ay_front reaches {abs(a[k]) / G_M_S2:g} g ({abs(a[k]):g} m/s^2) at row {k + 1}; "
+                         f"expected |a_y| up to {MAX_AY_G:g} g (the paper's peaks are a few hundred g; sled "
+                         "accelerometers are rated to a few thousand): a unit mistake (m/s^2 or mm/s^2 in an "
+                         "ay_front_g column) or raw counts, not a measurement")
+    return TestSeries(t, x, v, a, source, "; ".join(derived))
+
+
+def _check_times(source, t_s):
+    """Times [s] since ignition: finite, at least 3, strictly increasing, spanning under MAX_RECORD_S
+    (more is milliseconds) and starting within PRE_TRIGGER_S before ignition and ending by MAX_RECORD_S
+    (otherwise a clock offset)."""
     t = _finite(source, "t_s", t_s)
     if t.size < 3:
         raise ValueError(f"{source}: t_s has {t.size} samples; expected at least 3")
@@ -69,31 +123,60 @@ def from_arrays(t_s, x_m=None, vx_m_s=None, ay_front_m_s2=None, source="arrays")
         i = int(np.flatnonzero(step <= 0)[0]) + 1
         raise ValueError(f"{source}: t_s is not strictly increasing at row {i} ({t[i - 1]:g} then {t[i]:g} s); "
                          "expected times sorted, without repeats")
-    if t[-1] > 1000.0:
-        raise ValueError(f"{source}: t_s reaches {t[-1]:g} s; a powered sled run lasts seconds: this looks like "
-                         "milliseconds (t_s is in seconds)")
-    if x_m is None and vx_m_s is None:
-        raise ValueError(f"{source}: neither x_m nor vx_m_s; expected at least one radar column")
-    x = None if x_m is None else _finite(source, "x_m", x_m, t.size)
-    v = None if vx_m_s is None else _finite(source, "vx_m_s", vx_m_s, t.size)
-    if v is not None and np.max(np.abs(v)) > 4000.0:
-        raise ValueError(f"{source}: vx_m_s reaches {np.max(np.abs(v)):g}; above 4000 m/s is implausible for a "
-                         "rocket sled: this looks like km/h (vx_m_s is in m/s)")
-    derived = []
-    if v is None:
-        v = np.gradient(x, t)
-        derived.append("vx_m_s from x_m")
-    if x is None:
-        x = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * step)])
-        derived.append("x_m from vx_m_s (x = 0 at the first sample)")
-    elif vx_m_s is not None:  # both given: they must agree
-        run = float(np.sum(0.5 * (v[1:] + v[:-1]) * step))
-        dx = float(x[-1] - x[0])
-        if abs(run) > 10.0 and not 0.8 <= dx / run <= 1.25:
-            raise ValueError(f"{source}: x_m moves {dx:g} while vx_m_s integrates to {run:g} m; expected the two "
-                             "to agree within 20 %" + (": x_m looks like km" if 5e-4 < dx / run < 2e-3 else ""))
-    a = None if ay_front_m_s2 is None else _finite(source, "ay_front", ay_front_m_s2, t.size)
-    return TestSeries(t, x, v, a, source, "; ".join(derived))
+    if t[-1] - t[0] > MAX_RECORD_S:
+        raise ValueError(f"{source}: t_s spans {t[-1] - t[0]:g} s ({t[0]:g} to {t[-1]:g}); a rocket-sled record lasts "
+                         f"seconds (under {MAX_RECORD_S:g} s): this looks like milliseconds (t_s is in seconds: "
+                         "divide by 1000)")
+    if t[0] < -PRE_TRIGGER_S or t[-1] > MAX_RECORD_S:
+        raise ValueError(f"{source}: t_s runs from {t[0]:g} to {t[-1]:g} s; expected the time since ignition, from "
+                         f"at most {PRE_TRIGGER_S:g} s before it to {MAX_RECORD_S:g} s after: this looks like a clock "
+                         "offset (a time of day, or the time since the recorder started): subtract the time of "
+                         f"ignition (t_s - {t[0]:g} if the record starts at ignition)")
+    return t
+
+
+def _check_agreement(source, t, x, v):
+    """x_m and the trapezoid integral of vx_m_s agree within 20 % (over a run of more than 10 m); the
+    ratio names the mistake: reversed sense, km, km/s, km/h, or times in ms (told from km by the
+    mean acceleration they would imply)."""
+    run = float(np.sum(0.5 * (v[1:] + v[:-1]) * np.diff(t)))
+    dx = float(x[-1] - x[0])
+    if max(abs(run), abs(dx)) <= 10.0 or (run != 0 and 0.8 <= dx / run <= 1.25):
+        return
+    r = dx / run if run != 0 else np.inf
+    head = f"{source}: x_m moves {dx:g} while vx_m_s integrates to {run:g} m; expected the two to agree within 20 %"
+    if r < 0:
+        backwards = "vx_m_s" if -np.min(v) > np.max(v) else "x_m"
+        raise ValueError(f"{head}: they run in opposite senses: {backwards} looks reversed (expected displacement "
+                         "and speed along the direction of travel, both increasing from the start)")
+    if 5e-4 < r < 2e-3:
+        dv, duration = float(np.max(v) - np.min(v)), float(t[-1] - t[0])
+        if dv >= MOVING_M_S and dv / duration < MIN_MEAN_ACCEL_M_S2:
+            raise ValueError(f"{head}: t_s looks like milliseconds (the speed changes {dv:g} m/s at "
+                             f"{dv / duration:.3g} m/s^2 on average, far below a rocket sled's tens of m/s^2; "
+                             "t_s is in seconds)")
+        raise ValueError(f"{head}: x_m looks like km (x_m is in metres)")
+    if 500.0 < r < 2000.0:
+        raise ValueError(f"{head}: vx_m_s looks like km/s (vx_m_s is in m/s; a rocket sled tops out below 3 km/s)")
+    if 0.8 / 3.6 <= r <= 1.25 / 3.6:
+        raise ValueError(f"{head}: vx_m_s looks like km/h (vx_m_s is in m/s)")
+    raise ValueError(head)
+
+
+def _check_travel(source, t, v, column):
+    """The speed (given, or derived from x_m) is along the direction of travel, and of a rocket sled:
+    not mostly negative (reversed), not topping out below 4 (km/s, or km, over a record of a second
+    or more in which the sled moves)."""
+    if -np.min(v) > np.max(v) and -np.min(v) > MOVING_M_S:
+        raise ValueError(f"{source}: {column} runs backwards: its speed reaches {np.min(v):g} m/s (forward at most "
+                         f"{max(float(np.max(v)), 0.0):g} m/s); expected {'displacement' if column == 'x_m' else 'speed'} along "
+                         "the direction of travel (reversed positions: measured from the far end of the track?)")
+    km = solve.MAX_SPEED_M_S / 1000.0
+    top, duration = float(np.max(v)), float(t[-1] - t[0])
+    if 0.3 <= top < km and np.mean(v) > 0.25 * top and duration >= 1.0:
+        unit = "km (x_m is in metres)" if column == "x_m" else "km/s (vx_m_s is in m/s; x_m, if given, likely km)"
+        raise ValueError(f"{source}: the speed from {column} tops out at {top:g} m/s over {duration:g} s; a rocket "
+                         f"sled reaches hundreds of m/s within a second or two: this looks like {unit}")
 
 
 def load_test_data(path):

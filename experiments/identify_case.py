@@ -83,6 +83,11 @@ def main(argv=None):
     from jaxsled import plots, records
 
     case = jaxsled.load_case(a.case_folder)
+    try:  # the paths against the case and the speeds against its tables, before anything runs
+        identify.prepare_case(case, (points or ([], None))[0] if a.assess else parameters)
+        identify.check_reach(case, evaluation)
+    except ValueError as err:
+        p.error(str(err))
     if a.assess:
         return assess(a, case, targets, evaluation, points)
     result, best_case, start_case = identify.job(
@@ -116,7 +121,10 @@ def assess(a, case, targets, evaluation, points=None):
     records.write_json(a.out / "assess.json", body, records.provenance(a.case_folder, case.name, seeds=val.seeds,
                                                                        targets_file=a.targets.name))
     for row in [rows] if points is None else rows:
-        print(f"--- {row['point']}: loss {row['loss']:.4g}")
+        print(f"--- {row['point']}: loss {row['loss']:.4g} at {row['scheme']}")
+        if "error" in row:
+            print(f"failed: {row['error']}")
+            continue
         for r in row["residuals"]:
             se = "" if r["se"] is None else f" +- {r['se']:.3g}"
             print(f"{r['statistic']:26s} {r['value']:.4g}{se}  target {r['target']}  residual {r['residual']:+.2f}")

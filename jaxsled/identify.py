@@ -27,6 +27,7 @@ The loss is the sum of weighted squared residuals. Statistics: see `STATISTICS`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import pickle
 import time
@@ -65,6 +66,41 @@ GROUPS = {
     "contact": ("contact_sign_ratio_mach5", "pressure_rms_mach5_MPa", "max_front_force_N", "max_pitch_deg"),
 }
 assert sorted(sum(GROUPS.values(), ())) == sorted(STATISTICS)
+# Plausible range (lower, upper) of each statistic in its unit, and the likely unit mistake below / above it:
+# a target's value and bounds outside are refused. Each admits every targets file in data/targets and the tests.
+STATISTIC_RANGES = {
+    # 500 g: 7.7x the paper's 65.3 g and above every case simulated here; the same RMS in m/s^2 is 9.81x (641)
+    "rms_ay_g": (0.0, 500.0, "g", None, "m/s^2 (the RMS is in g: divide by 9.81)"),
+    "rms_speed_r2": (-1.0, 1.0, "", None, "a percentage (the signed R^2 is a fraction in -1..1, e.g. 0.9)"),
+    # the gaps validate.gap_m admits (0.05-20 mm), in mm
+    "gap_min_mm": (validate.GAP_PLAUSIBLE_M[0] * 1e3, validate.GAP_PLAUSIBLE_M[1] * 1e3, "mm",
+                   "metres (the gap is in mm, e.g. 1.9)", "micrometres (the gap is in mm, e.g. 1.9)"),
+    # a difference of two RMS values: within the RMS's own range either way
+    "gap_rise_small_g": (-500.0, 500.0, "g", "m/s^2 (the rise is in g: divide by 9.81)",
+                         "m/s^2 (the rise is in g: divide by 9.81)"),
+    "gap_rise_large_g": (-500.0, 500.0, "g", "m/s^2 (the rise is in g: divide by 9.81)",
+                         "m/s^2 (the rise is in g: divide by 9.81)"),
+    # a ratio of onset counts (the paper's 1.036): 100 is two orders from parity
+    "contact_sign_ratio_mach5": (0.0, 100.0, "", None, "a percentage (the ratio is a plain number, e.g. 1.036)"),
+    # 10 GPa: 10x the compressive strength of any slipper material (the paper's 11.954 MPa)
+    "pressure_rms_mach5_MPa": (0.0, 1e4, "MPa", None, "Pa (the pressure is in MPa, e.g. 11.954)"),
+    # 1 kN: below the static weight share of any sled above ~300 kg on three slippers (the paper's 2.4e5 N max
+    # is in kN 240); 1e8 N: 400x the paper's
+    "max_front_force_N": (1e3, 1e8, "N", "kN (the force is in N, e.g. 2.4e5)", None),
+    # 10 deg: mm gaps over a slipper span of metres allow hundredths of a degree (the paper's < 0.04 deg)
+    "max_pitch_deg": (0.0, 10.0, "deg", None, "millidegrees or arcseconds (the pitch is in degrees, e.g. 0.04)"),
+}
+assert sorted(STATISTIC_RANGES) == sorted(STATISTICS)
+# the statistics `statistics` gives a standard error (a lower_se target needs one)
+WITH_SE = ("rms_ay_g", "gap_min_mm", "gap_rise_small_g", "gap_rise_large_g", "contact_sign_ratio_mach5")
+# a lower_se above 20 standard errors (a chance of 1e-89) is no statistical test: likely a value in g given as lower_se
+LOWER_SE_MAX = 20.0
+# the parts of a case the evaluation itself sets, so that a parameter or point there would change nothing
+SWEPT = {"slippers.gap_m": "the evaluation sets every slipper's gap to each of its gaps_mm (Case.with_gap)",
+         "track": "the evaluation runs on rail segments it synthesises from the case's spectrum (use spectrum.*)"}
+# the fastest rocket sled run (Holloman, 2003) reached 2868 m/s, Mach 8.5: a speed above 3000 m/s is beyond any
+# sled, likely km/h (1700 m/s is 6120 km/h)
+SPEED_MAX_M_S = 3000.0
 
 
 DATA_DIR = Path(__file__).parent / "data" / "targets"
@@ -103,6 +139,7 @@ class Evaluation(eqx.Module):
                              "expected tracks >= 2 and 1 <= diagnostic_tracks <= tracks")
         if not (0 <= self.first_seed and self.first_seed + self.tracks <= 2**32):
             raise ValueError(f"evaluation.first_seed = {self.first_seed}; expected seeds inside 0..2**32-1")
+        check_speeds("evaluation.speeds_m_s", self.speeds_m_s)
 
     @property
     def seeds(self):
@@ -115,6 +152,20 @@ class Evaluation(eqx.Module):
     def with_tracks(self, tracks, first_seed):
         return Evaluation(self.gaps_m, self.reference_gap_m, self.speeds_m_s, int(tracks), int(first_seed),
                           min(self.diagnostic_tracks, int(tracks)), self.window)
+
+
+def check_speeds(name, speeds_m_s, reach_m_s=SPEED_MAX_M_S, why=None):
+    """Raise ValueError unless every speed [m/s] is finite, > 0 and <= reach_m_s (default SPEED_MAX_M_S,
+    beyond any rocket sled: a larger one is likely km/h)."""
+    v = np.asarray(speeds_m_s, dtype=np.float64)
+    if v.ndim != 1:
+        raise ValueError(f"{name} = {speeds_m_s!r}; expected a list of speeds [m/s]")
+    validate.positive(name, v)
+    if v.size and v.max() > reach_m_s:
+        why = why or (f"beyond any rocket sled (the record, Holloman 2003, is 2868 m/s): this looks like km/h "
+                      f"({v.max():g} km/h is {v.max() / 3.6:.1f} m/s; speeds are in m/s, e.g. 1400)")
+        raise ValueError(f"{name}: {v.max():g} m/s is above {reach_m_s:g} m/s, {why}")
+    return v
 
 
 class Target(eqx.Module):
@@ -148,6 +199,45 @@ class Target(eqx.Module):
             raise ValueError(f"target {self.statistic}: weight = {self.weight}; expected >= 0")
         if self.at_tracks is not None and self.at_tracks < 2:
             raise ValueError(f"target {self.statistic}: at_tracks = {self.at_tracks}; expected >= 2")
+        if self.lower_se is not None:
+            self._check_lower_se()
+        else:
+            self._check_magnitudes()
+
+    def _check_lower_se(self):
+        """lower_se: a number of standard errors in 0..LOWER_SE_MAX, on a statistic that has one; nothing the
+        form ignores (tolerance) given."""
+        if self.statistic not in WITH_SE:
+            raise ValueError(f"target {self.statistic}: lower_se on a statistic without a standard error (it would "
+                             f"ask for >= 0); expected value or lower/upper, or one of {list(WITH_SE)}")
+        if not 0 <= self.lower_se <= LOWER_SE_MAX:
+            raise ValueError(f"target {self.statistic}: lower_se = {self.lower_se:g}; expected a number of standard "
+                             f"errors in 0..{LOWER_SE_MAX:g} (e.g. 3), not a value of the statistic")
+        if self.tolerance is not None:
+            raise ValueError(f"target {self.statistic}: tolerance = {self.tolerance:g} with lower_se; a lower_se "
+                             "target's residual is in standard errors: expected no tolerance")
+
+    def _check_magnitudes(self):
+        """value / lower / upper inside the statistic's plausible range (STATISTIC_RANGES: outside, the likely
+        unit mistake is named), and a tolerance no larger than the target (for a statistic >= 0) or than the
+        statistic's whole range; at_tracks only with lower_se."""
+        lo, hi, unit, below, above = STATISTIC_RANGES[self.statistic]
+        u = f" {unit}" if unit else ""
+        for k in ("value", "lower", "upper"):
+            v = getattr(self, k)
+            if v is None or lo <= v <= hi:
+                continue
+            hint = above if v > hi else below
+            raise ValueError(f"target {self.statistic}: {k} = {v:g}{u}; expected {lo:g}..{hi:g}{u}"
+                             + (f": this looks like {hint}" if hint else ""))
+        if self.at_tracks is not None:
+            raise ValueError(f"target {self.statistic}: at_tracks = {self.at_tracks} without lower_se; at_tracks "
+                             "scales a lower_se target's standard error: expected it only with lower_se")
+        own = max(abs(v) for v in (self.value, self.lower, self.upper) if v is not None)
+        limit, what = (own, "the target itself") if lo >= 0 else (hi - lo, "the statistic's whole range")
+        if self.tolerance > limit:
+            raise ValueError(f"target {self.statistic}: tolerance = {self.tolerance:g}{u} is larger than {what} "
+                             f"({limit:g}{u}); expected a tolerance below it, in{u or ' the same unit'}")
 
     def residual(self, x, se, tracks):
         """Signed residual in tolerances (combined with the statistic's SE), 0 inside an interval."""
@@ -197,7 +287,10 @@ def targets_from_dict(spec):
     ev = spec.get("evaluation", {})
     validate.check_keys("evaluation", ev, EVALUATION_KEYS)
     for k, v in ev.items():
-        vals = v if isinstance(v, list) else [v]
+        listed = k in ("gaps_mm", "speeds_m_s")
+        if listed != isinstance(v, list):
+            raise ValueError(f"evaluation.{k} = {v!r}; expected {'a list of numbers' if listed else 'a number'}")
+        vals = v if listed else [v]
         if any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in vals):
             raise ValueError(f"evaluation.{k} = {v!r}; expected numbers")
     for k in ("tracks", "first_seed", "diagnostic_tracks"):
@@ -288,7 +381,23 @@ def evaluate_points(case, parameters, points, evaluation, speed_wins, scheme=Non
     rms, codes = rms[: pts.shape[0]] / G_M_S2, codes[: pts.shape[0]]
     diag, dcodes = diag[: pts.shape[0]], dcodes[: pts.shape[0]]
     failed = (codes != 0).any(axis=(1, 2)) | (dcodes != 0).any(axis=1) | ~np.isfinite(rms).all(axis=(1, 2))
-    return dict(rms_g=rms, diag=diag, failed=failed)
+    errors = [_failure(c, d, r, scheme) if f else None for c, d, r, f in zip(codes, dcodes, rms, failed)]
+    return dict(rms_g=rms, diag=diag, failed=failed, errors=errors)
+
+
+def _failure(codes, dcodes, rms_g, scheme):
+    """What went wrong in one point's windows (codes (C, S), diagnostic codes (S_d,), RMS (C, S)), in words."""
+    import diffrax
+
+    codes, dcodes = np.asarray(codes), np.asarray(dcodes)
+    all_codes = np.r_[codes.ravel(), dcodes.ravel()]
+    if np.any(all_codes != 0):
+        first = int(all_codes[np.flatnonzero(all_codes)[0]])
+        what = ("the sled ran past the end of its rail segment" if first == montecarlo.OFF_SEGMENT
+                else diffrax.RESULTS._index_to_message.get(first, f"result code {first}"))
+        return (f"{int(np.sum(all_codes != 0))} of {all_codes.size} windows failed at {scheme.name} "
+                f"(first: {what})")
+    return f"{int(np.sum(~np.isfinite(rms_g)))} of {np.size(rms_g)} window RMS values not finite at {scheme.name}"
 
 
 # --------------------------------------------------------------------------- statistics and loss
@@ -470,6 +579,18 @@ def tradeoff(record, targets, pair=("gap shape", "level")):
 # --------------------------------------------------------------------------- jobs
 
 
+def check_unswept(paths, where="parameter"):
+    """Raise ValueError for a path into a part of the case the evaluation sets itself (SWEPT: the gap, the
+    rail), where a parameter or a point would silently change nothing; returns the paths."""
+    for p in paths:
+        names, _ = params.parse(p)
+        for part, why in SWEPT.items():
+            if ".".join(names) == part or ".".join(names).startswith(part + "."):
+                raise ValueError(f"{where} {p!r}: sets {part}, which the evaluation overrides ({why}); expected "
+                                 "a path the evaluation leaves as it is")
+    return tuple(paths)
+
+
 def load_parameters(path):
     """[Parameter] from a parameters file {"parameters": [{path, lower, upper, log?, relative?, why?}, ...]}."""
     path = Path(path)
@@ -480,6 +601,8 @@ def load_parameters(path):
         if not isinstance(raw, list) or not raw:
             raise ValueError("parameters: expected a non-empty list")
         out = [params.parameter_from_dict(d, f"parameters[{i}]") for i, d in enumerate(raw)]
+        for i, q in enumerate(out):
+            check_unswept([q.path], f"parameters[{i}].path")
     except ValueError as err:
         raise ValueError(f"{path}: {err}") from None
     dup = sorted({p.path for p in out if sum(q.path == p.path for q in out) > 1})
@@ -511,6 +634,7 @@ def prepare_case(case, parameters):
                            is_leaf=lambda x: x is None)
     if any(p.startswith("mount.") for p in paths) and case.mount is None:
         case = eqx.tree_at(lambda c: c.mount, case, SlipperMount(**DEFAULT_MOUNT), is_leaf=lambda x: x is None)
+    check_unswept(paths)
     params.check_paths(case, paths)
     for p in parameters:
         v = np.asarray(params.get(case, p.path))
@@ -538,6 +662,18 @@ def validation_evaluation(evaluation, tracks=128, first_seed=200_000, gaps_mm=(1
                       int(first_seed), min(evaluation.diagnostic_tracks * 2, int(tracks)), evaluation.window)
 
 
+def check_reach(case, evaluation):
+    """Raise ValueError, before the run, for a speed window or the Mach-5 window beyond the case's aero
+    table (its last Mach number at the case's sound speed): the table holds its last row beyond, so
+    the loads there would be silently those of its end."""
+    mach = float(np.max(np.asarray(case.loads.aero_table.x)))
+    a = float(case.loads.sound_speed_m_s)
+    why = (f"beyond the case's aero table (its last row, Mach {mach:g} at {a:g} m/s, is held beyond); expected "
+           "speeds the case's tables cover")
+    check_speeds("evaluation.speeds_m_s", evaluation.speeds_m_s, mach * a, why)
+    check_speeds("the Mach-5 window's speed", [MACH5_WINDOW_SPEED_M_S], mach * a, why)
+
+
 def run_speed_windows(case, evaluation):
     """The evaluation's speed windows, placed on the case's whole run (without its aero fluctuation)."""
     from . import simulate
@@ -547,12 +683,54 @@ def run_speed_windows(case, evaluation):
     return speed_windows(evaluation, np.asarray(run.ts), np.asarray(run.ys)[:, 1])
 
 
+def variant_case(case, parameters, x):
+    """The concrete case of one parameter point, its new values checked: every Module that a parameter's
+    path runs through (the case itself first) is rebuilt, so its __check_init__ sees them (e.g. shoes too
+    heavy for the sled); ValueError where one refuses. The case returned is `identified_case`'s; the checks
+    see a copy whose values have the case's own types (a Python float stays one: some checks skip arrays)."""
+    out = identified_case(case, parameters, x)
+    own, treedef = jax.tree.flatten(case)
+    typed = jax.tree.unflatten(treedef, [float(v) if isinstance(o, float) else v
+                                         for o, v in zip(own, jax.tree.leaves(out))])
+    for p in parameters:
+        names, _ = params.parse(p.path)
+        obj = typed
+        for n in (None, *names[:-1]):
+            obj = obj if n is None else getattr(obj, n)
+            dataclasses.replace(obj)
+    return out
+
+
+def _failed_row(name, err):
+    return dict(point=name, scheme=None, loss=float("inf"), residuals=[], stats=None, curves=None,
+                error=f"{type(err).__name__}: {err}")
+
+
 def assess_points(case, parameters, points, targets, evaluation, speed_wins, scheme=None):
-    """Statistics, loss and residuals of named parameter points {name: x} (one batched evaluation)."""
-    raw = evaluate_points(case, parameters, np.array(list(points.values())).reshape(len(points), len(parameters)),
-                          evaluation, speed_wins, scheme)
-    return [dict(point=name, **_row(s, targets, evaluation.tracks))
-            for name, s in zip(points, statistics(raw, evaluation, speed_wins))]
+    """Statistics, loss and residuals of named parameter points {name: x}, each row with its `scheme`.
+
+    Each point runs at its own step, `solve.default_scheme` of its own case (`variant_case`), so that a
+    variant that needs a small step changes no other row, the case's included; points of one step run in
+    one batched evaluation. `scheme` runs every point at that one scheme instead (a search's box scheme).
+    A point whose values are refused, or whose windows fail, is kept as a row with loss inf and its
+    `error`; the other rows are evaluated as they are."""
+    k = len(parameters)
+    xs = {name: np.asarray(x, dtype=np.float64).reshape(k) for name, x in points.items()}
+    rows, groups = {}, {}
+    for name, x in xs.items():
+        try:
+            own = scheme if scheme is not None else solve.default_scheme(variant_case(case, parameters, x))
+        except (ValueError, solve.SimulationError) as err:
+            rows[name] = _failed_row(name, err)
+            continue
+        groups.setdefault(own.name, (own, []))[1].append(name)
+    for own, names in groups.values():
+        raw = evaluate_points(case, parameters, np.array([xs[n] for n in names]).reshape(len(names), k), evaluation,
+                              speed_wins, own)
+        for n, st, err in zip(names, statistics(raw, evaluation, speed_wins), raw["errors"]):
+            rows[n] = dict(point=n, scheme=own.name, **_row(st, targets, evaluation.tracks),
+                           **({} if err is None else dict(error=err)))
+    return [rows[n] for n in points]
 
 
 def load_points(path):
@@ -574,6 +752,7 @@ def load_points(path):
             for k, v in pt.items():
                 if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
                     raise ValueError(f"points[{name!r}][{k!r}] = {v!r}; expected a factor > 0")
+                check_unswept([k], f"points[{name!r}] path")
     except ValueError as err:
         raise ValueError(f"{path}: {err}") from None
     paths = sorted({k for pt in pts.values() for k in pt})
@@ -586,6 +765,7 @@ def assess(case, targets, evaluation, points=None, log=print):
     points = (parameters, {name: x}) (from `load_points`), a list of those rows, the case first as "case"."""
     parameters, named = ([], {}) if points is None else points
     start = prepare_case(case, parameters)  # the variants' paths checked before any compile
+    check_reach(case, evaluation)
     wins = run_speed_windows(case, evaluation)
     log(f"[identify] assessing {case.name!r}{'' if points is None else f' and {len(named)} variants'} on "
         f"{evaluation.tracks} tracks from seed {evaluation.first_seed}, {len(evaluation.gaps_m)} gaps + {len(wins)} "
@@ -602,6 +782,7 @@ def job(case, parameters, targets, evaluation, budget, checkpoint, validation_tr
     t0 = time.perf_counter()
     start_case = prepare_case(case, parameters)
     x0 = start_values(start_case, parameters)
+    check_reach(case, evaluation)
     wins = run_speed_windows(case, evaluation)
     scheme = box_scheme(start_case, parameters)
     log(f"[identify] {len(parameters)} unknowns, {len(targets)} targets, {evaluation.tracks} search tracks from seed "

@@ -11,12 +11,15 @@ x0.3-x6 of the table").
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
+
+from . import validate
 
 _PATH = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*)*)(\[[0-9:, \-]*\])?$")
 
@@ -43,32 +46,62 @@ def parse(path):
 
 
 def _leaf(case, names, path):
+    """The array at `names` in `case`: each name a field of the Module before it, not static (a static field
+    is fixed at compile time: `apply` cannot set it), ending on an array (not a Module, a string or None)."""
     obj = case
     for i, n in enumerate(names):
         if obj is None:
             raise ValueError(f"parameter path {path!r}: {'.'.join(names[:i])} is None (not enabled in this case)")
-        if not hasattr(obj, n):
+        if not dataclasses.is_dataclass(obj):
+            raise ValueError(f"parameter path {path!r}: {'.'.join(names[:i])} is a value, not a part with fields; "
+                             f"expected the path to end there (index it with [...])")
+        fields = {f.name: f for f in dataclasses.fields(obj)}
+        if n not in fields:
             where = ".".join(names[:i]) or "the case"
-            options = sorted(k for k in getattr(obj, "__dataclass_fields__", {}) if not k.startswith("_"))
+            options = sorted(k for k, f in fields.items() if not k.startswith("_") and not f.metadata.get("static"))
             raise ValueError(f"parameter path {path!r}: {where} has no field {n!r}; expected one of {options}")
+        if fields[n].metadata.get("static"):
+            raise ValueError(f"parameter path {path!r}: {'.'.join(names[:i + 1])} is a static field "
+                             f"({getattr(obj, n)!r}, fixed when the program is compiled); expected a numeric field")
         obj = getattr(obj, n)
     if obj is None:
         raise ValueError(f"parameter path {path!r}: that part of the case is None (not enabled in this case)")
+    if dataclasses.is_dataclass(obj):
+        options = sorted(f.name for f in dataclasses.fields(obj) if not f.metadata.get("static"))
+        raise ValueError(f"parameter path {path!r}: names a {type(obj).__name__}, not a numeric field; expected one "
+                         f"of its fields {options}" if options else f"parameter path {path!r}: names a "
+                         f"{type(obj).__name__}, which has no numeric field")
+    if isinstance(obj, str):
+        raise ValueError(f"parameter path {path!r}: names the string {obj!r}; expected a numeric field")
     return obj
 
 
+def _check_index(path, shape, index):
+    """Raise ValueError unless every integer of `index` is inside its axis of `shape` (NumPy's -n..n-1):
+    JAX clamps an out-of-range read and drops an out-of-range write, so `scales[7]` of 3 bands would
+    silently read the last band and set nothing."""
+    if len(index) > len(shape):
+        raise ValueError(f"parameter path {path!r}: {len(index)} indices for an array of shape {tuple(shape)}; "
+                         f"expected at most {len(shape)}")
+    for axis, (i, n) in enumerate(zip(index, shape)):
+        if isinstance(i, int) and not -n <= i < n:
+            raise ValueError(f"parameter path {path!r}: index {i} on axis {axis} of length {n} (shape "
+                             f"{tuple(shape)}); expected 0..{n - 1}")
+
+
 def get(case, path):
-    """The value(s) at `path` in `case` (an array; traceable)."""
+    """The value(s) at `path` in `case` (an array; traceable). The index is checked against the leaf's shape."""
     names, index = parse(path)
     leaf = jnp.asarray(_leaf(case, names, path))
-    try:
-        return leaf if index is None else leaf[index]
-    except (IndexError, TypeError) as err:
-        raise ValueError(f"parameter path {path!r}: index out of range for shape {leaf.shape}") from err
+    if index is None:
+        return leaf
+    _check_index(path, leaf.shape, index)
+    return leaf[index]
 
 
 def check_paths(case, paths):
-    """Raise ValueError for a path that does not name an array part of `case`; returns the paths."""
+    """Raise ValueError for a path that does not name a float array part of `case` (or indexes outside it);
+    returns the paths."""
     for p in paths:
         v = get(case, p)
         if not np.issubdtype(np.asarray(v).dtype, np.floating):
@@ -90,6 +123,8 @@ def apply(case, values):
             return obj
 
         leaf = jnp.asarray(_leaf(case, names, path))
+        if index is not None:
+            _check_index(path, leaf.shape, index)
         v = jnp.asarray(value, dtype=leaf.dtype)
         new = jnp.broadcast_to(v, leaf.shape) if index is None else leaf.at[index].set(
             jnp.broadcast_to(v, leaf[index].shape))
@@ -111,6 +146,9 @@ class Parameter(eqx.Module):
 
     def __check_init__(self):
         parse(self.path)
+        for k in ("log", "relative"):
+            if not isinstance(getattr(self, k), bool):
+                raise TypeError(f"Parameter {self.path!r}: {k} = {getattr(self, k)!r}; expected True or False")
         a, b = self.lower, self.upper
         if not (math.isfinite(a) and math.isfinite(b) and a < b):
             raise ValueError(f"Parameter {self.path!r}: bounds ({a}, {b}); expected finite lower < upper")
@@ -141,16 +179,15 @@ def apply_parameters(case, parameters, values, base=None):
 
 
 def parameter_from_dict(d, where="parameter"):
-    """A Parameter from a JSON object {path, lower, upper, log?, relative?} (strict keys)."""
-    known = {"path", "lower", "upper", "log", "relative", "why"}
-    unknown = sorted(set(d) - known)
-    if unknown:
-        raise ValueError(f"{where}: unknown key(s) {unknown}; expected some of {sorted(known)}")
-    for k in ("path", "lower", "upper"):
-        if k not in d:
-            raise ValueError(f"{where}: missing {k!r}")
+    """A Parameter from a JSON object {path, lower, upper, log?, relative?, why?} (strict keys; log and
+    relative JSON booleans: a string "false" is an error, not true)."""
+    validate.check_keys(where, d, ("path", "lower", "upper", "log", "relative", "why"), ("path", "lower", "upper"))
+    if not isinstance(d["path"], str):
+        raise ValueError(f"{where}.path = {d['path']!r}; expected a string such as 'slippers.stiffness'")
     for k in ("lower", "upper"):
         if not isinstance(d[k], (int, float)) or isinstance(d[k], bool):
             raise ValueError(f"{where}.{k} = {d[k]!r}; expected a number")
-    return Parameter(str(d["path"]), float(d["lower"]), float(d["upper"]), bool(d.get("log", False)),
-                     bool(d.get("relative", False)))
+    for k in ("log", "relative"):
+        if k in d and not isinstance(d[k], bool):
+            raise ValueError(f"{where}.{k} = {d[k]!r}; expected true or false (a JSON boolean, unquoted)")
+    return Parameter(d["path"], float(d["lower"]), float(d["upper"]), d.get("log", False), d.get("relative", False))

@@ -154,7 +154,7 @@ def windows(case, scheme, batch, repeats=1, first_seed=0):
     seeds = np.arange(first_seed, first_seed + batch)
     w = mc.Window()
     tracks = mc.window_tracks(case, w, seeds)
-    run = lambda: mc.evaluate(case, None, seeds, w, scheme, tracks).values_g[0]  # noqa: E731
+    run = lambda: mc.evaluate(case, None, seeds, w, scheme, tracks, standard_error=False).values_g[0]  # noqa: E731
     rms, first, steady, _ = _first_and_median(run, repeats)
     n_dev = len(jax.devices())
     # the cost of one step of one window on one device (core) in the batch: fixed-step schemes only

@@ -63,7 +63,8 @@ def child(n_devices, batches, repeats, case_name):
     values = None
     for b in batches:
         # from the seeds, rail synthesis included: the work each Dask task does
-        res, first, steady, walls = _first_and_median(lambda: montecarlo.evaluate(case, None, fresh_seeds(b), w),
+        res, first, steady, walls = _first_and_median(lambda: montecarlo.evaluate(case, None, fresh_seeds(b), w,
+                                                                                        standard_error=False),
                                                       repeats)
         out[str(b)] = dict(batch=b, first_call_s=first, steady_s=steady, walls_s=walls, windows_per_s=b / steady)
         values = res.values_g[0].tolist()

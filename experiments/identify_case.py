@@ -79,6 +79,8 @@ def main(argv=None):
         evaluation = evaluation.with_tracks(4, evaluation.first_seed)
         a.budget, a.popsize, a.validation_tracks = 4, 2, 4
     _cli.start(a)
+    import equinox as eqx
+
     import jaxsled
     from jaxsled import plots, records
 
@@ -98,6 +100,10 @@ def main(argv=None):
     prov = records.provenance(a.case_folder, case.name, seeds=evaluation.seeds, targets_file=a.targets.name,
                               parameters_file=a.parameters.name)
     records.write_json(a.out / "identify.json", result, prov)
+    grid = jaxsled.case.read_spec(a.case_folder)["track"]  # the identified spectrum's rail of the template's seed
+    rail = jaxsled.case.synthesised_track(best_case.spectrum, best_case.aero_fluctuation, grid.get("seed", 0),
+                                          grid["length_m"], grid["ds_m"], grid.get("x0_m", 0.0))
+    best_case = eqx.tree_at(lambda c: c.track, best_case, rail)  # saved as its seed, as load_case rebuilds it
     jaxsled.case.save_case(best_case, a.out / "case", template=a.case_folder,
                            description=f"identified from {a.targets.name} by experiments.identify_case "
                                        f"(loss {result['best']['loss']:.4g}); see identify.json")

@@ -41,9 +41,9 @@ from .montecarlo import DESIGN_FIELDS, Window
 
 DEFAULT_BOUNDS = {  # SI bounds and scaling of each design variable
     "gap_m": (1.0e-3, 3.0e-3, False),
-    "stiffness": (5e9, 1e11, True),
-    "damping": (5e3, 2e5, True),
-    "dmax_m": (2e-6, 5e-5, True),
+    "stiffness": (5e9, 5e11, True),  # holds every built-in case's K (2e10-2.5e11 N/m^e) with margin
+    "damping": (5e3, 5e5, True),  # c of the built-in cases: 2.0e4-2.5e5 N s/m
+    "dmax_m": (2e-6, 2e-4, True),  # DMAX of the built-in cases: 1e-5-7.5e-5 m
     "exponent": (1.1, 2.0, False),
 }
 

@@ -37,7 +37,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import dynamics, montecarlo, solve
+from . import dynamics, montecarlo, solve, stats, validate
+from .track import check_seeds
 
 
 def dynamic_slots(case):
@@ -167,15 +168,39 @@ def _exponents_batch(case, window, tracks, scheme, n_vectors, segment_s, keys):
     return jax.vmap(lambda tr, k: _window_exponents(case, window, tr, scheme, n_vectors, segment_s, k))(tracks, keys)
 
 
-def lyapunov_exponents(case, window, seeds, n_vectors=None, segment_s=1e-3, scheme=None, tracks=None, key=0):
-    """The leading Lyapunov exponents [1/s] of the window's scored part on each rail (vmapped).
+class Exponents(eqx.Module):
+    """Lyapunov exponents [1/s] of the scored part of a window on each rail: `exponents` (S, p),
+    `running` (S, n_segments, p) (each after the scored time `times_s` (n_segments,), i.e. their
+    convergence with the window length), `seeds` (S,)."""
 
-    n_vectors: how many (default: every dynamic slot, 6 for the rigid sled); segment_s: the
-    re-orthonormalisation interval (below one e-fold, ~2 ms). Returns a dict with `exponents`
-    (S, p), `running` (S, n_segments, p) (their convergence with the window length), `times_s`
-    (the scored time at each segment's end), and `seeds`."""
+    exponents: np.ndarray
+    running: np.ndarray
+    times_s: np.ndarray
+    seeds: np.ndarray
+
+    def mean_and_se(self):
+        """Ensemble mean and standard error of each exponent over the rails [1/s]."""
+        return stats.mean_and_se(self.exponents)
+
+    def unstable_count(self, z=2.0):
+        """u: how many exponents are positive by more than z standard errors of their ensemble mean."""
+        m, se = self.mean_and_se()
+        return int(np.sum(m - z * se > 0))
+
+    def e_fold_time_s(self):
+        """1 / (ensemble-mean leading exponent) [s]: how long a tangent takes to grow by e."""
+        return float(1.0 / self.mean_and_se()[0][0])
+
+
+def lyapunov_exponents(case, window, seeds, n_vectors=None, segment_s=1e-3, scheme=None, tracks=None, key=0):
+    """The leading Lyapunov exponents [1/s] of the window's scored part on each rail (vmapped over rails).
+
+    n_vectors: how many (default: every dynamic slot, 6 for the rigid sled, 12 with compliant
+    slippers); segment_s: the re-orthonormalisation interval (below one e-fold, ~2 ms; it must divide
+    the scored window). The tangents start from random orthonormal vectors (`key`) after the settle
+    time. Returns `Exponents`."""
     where = "lyapunov_exponents"
-    seeds = np.asarray(seeds)
+    seeds = check_seeds(seeds, f"{where}: seeds")
     scored = window.duration_s - window.settle_s
     segment_s = _check_horizon(where, "segment_s", segment_s, 1e-5, scored, "at most the scored window, and below "
                                "one e-fold (~2 ms) to keep the tangents independent")
@@ -193,5 +218,66 @@ def lyapunov_exponents(case, window, seeds, n_vectors=None, segment_s=1e-3, sche
     if not np.all(np.asarray(ok)):
         raise solve.SimulationError(f"{where}: the solve failed on seeds {seeds[~np.asarray(ok)].tolist()}")
     n_seg = running.shape[1]
-    return dict(exponents=np.asarray(exps), running=np.asarray(running), seeds=seeds,
-                times_s=segment_s * np.arange(1, n_seg + 1))
+    return Exponents(np.asarray(exps), np.asarray(running), segment_s * np.arange(1, n_seg + 1), seeds)
+
+
+class Diagnostics(eqx.Module):
+    """The Lyapunov diagnostics of a case: `by_gap` (one `Exponents` per gap of `gaps_m` [m], on the
+    window `window`), and `long` (the `Exponents` of one longer window at `long_gap_m`, for the
+    convergence with the window length), on the same rails."""
+
+    gaps_m: np.ndarray
+    by_gap: tuple
+    window: montecarlo.Window
+    long: Exponents
+    long_window: montecarlo.Window
+    long_gap_m: float
+
+
+def diagnostics(case, gaps_m, seeds, window=montecarlo.Window(), long_duration_s=0.5, segment_s=1e-3,
+                long_gap_m=None, progress=None):
+    """Exponents at each gap [m] on `window`, and on one window of long_duration_s [s] (same start) at
+    long_gap_m (default: the case's front gap). progress(message) is called after each part."""
+    gaps_m = validate.gap_m("diagnostics: gaps_m", gaps_m)
+    long_gap_m = float(np.asarray(case.slippers.gap_m)[0]) if long_gap_m is None else float(
+        validate.gap_m("diagnostics: long_gap_m", long_gap_m))
+    long_window = eqx.tree_at(lambda w: w.duration_s, window, float(long_duration_s))
+    by_gap = []
+    for g in gaps_m:
+        by_gap.append(lyapunov_exponents(case.with_gap(float(g)), window, seeds, segment_s=segment_s))
+        if progress is not None:
+            m, se = by_gap[-1].mean_and_se()
+            progress(f"gap {g * 1e3:.2f} mm: leading exponent {m[0]:.1f} +- {se[0]:.1f} 1/s, "
+                     f"u = {by_gap[-1].unstable_count()}")
+    long = lyapunov_exponents(case.with_gap(long_gap_m), long_window, seeds, segment_s=segment_s)
+    return Diagnostics(gaps_m, tuple(by_gap), window, long, long_window, long_gap_m)
+
+
+def late_exponents(ex, skip=0.2):
+    """Ensemble-mean exponents [1/s] from the tangents' growth after the first `skip` of the scored time:
+    (T lambda(T) - T_a lambda(T_a)) / (T - T_a), free of the start's transient (the running estimate
+    from 0 falls like 1/T while the random start vectors align with the growing directions)."""
+    t, run = ex.times_s, ex.running.mean(axis=0)
+    i = max(0, int(round(skip * t.size)) - 1)
+    return (t[-1] * run[-1] - t[i] * run[i]) / (t[-1] - t[i])
+
+
+def summary(diag):
+    """The JSON record of `Diagnostics`: per gap the ensemble mean and SE of each exponent [1/s], u, the
+    e-fold time [ms]; the long window's running mean of the leading exponents at its segment ends."""
+    rows = []
+    for g, ex in zip(diag.gaps_m, diag.by_gap):
+        m, se = ex.mean_and_se()
+        rows.append(dict(gap_mm=float(g * 1e3), exponents_per_s=m.tolist(), se_per_s=se.tolist(),
+                         unstable_count=ex.unstable_count(), e_fold_ms=1e3 * ex.e_fold_time_s(),
+                         leading_per_rail_per_s=ex.exponents[:, 0].tolist()))
+    run_m, run_se = stats.mean_and_se(diag.long.running)
+    every = max(1, run_m.shape[0] // 50)
+    long = dict(gap_mm=diag.long_gap_m * 1e3, duration_s=diag.long_window.duration_s,
+                times_s=diag.long.times_s[every - 1::every].tolist(),
+                running_mean_per_s=run_m[every - 1::every].tolist(), running_se_per_s=run_se[every - 1::every].tolist(),
+                exponents_per_s=run_m[-1].tolist(), unstable_count=diag.long.unstable_count(),
+                late_exponents_per_s=late_exponents(diag.long).tolist())
+    w = diag.window
+    return dict(window=dict(t_s=w.t_s, vx_m_s=w.vx_m_s, duration_s=w.duration_s, settle_s=w.settle_s),
+                segment_s=float(diag.long.times_s[0]), tracks=int(diag.long.seeds.size), by_gap=rows, long_window=long)

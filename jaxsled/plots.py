@@ -319,3 +319,31 @@ def identify_figures(result, out):
         ax.legend(fontsize=8)
         fig.tight_layout()
         save(fig, out / "tradeoff.png", dpi=120)
+
+
+def lyapunov_figure(diag):
+    """Leading Lyapunov exponents [1/s] by gap (ensemble mean +- 2 SE), and the running estimate of the
+    long window against the scored time (convergence with the window length)."""
+    from . import stats
+
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
+    gaps = np.asarray(diag.gaps_m) * 1e3
+    ms = np.array([ex.mean_and_se()[0] for ex in diag.by_gap])
+    ses = np.array([ex.mean_and_se()[1] for ex in diag.by_gap])
+    for k in range(min(4, ms.shape[1])):
+        a.errorbar(gaps, ms[:, k], yerr=2 * ses[:, k], marker="o", capsize=3, label=f"lambda_{k + 1}")
+    a.axhline(0.0, color="k", lw=0.8)
+    a.set(xlabel="gap [mm]", ylabel="exponent [1/s]", title=f"{diag.by_gap[0].seeds.size} rails, "
+          f"{diag.window.duration_s - diag.window.settle_s:g} s scored")
+    a.legend()
+    m, se = stats.mean_and_se(diag.long.running)
+    t = diag.long.times_s
+    for k in range(min(4, m.shape[1])):
+        b.plot(t, m[:, k], label=f"lambda_{k + 1}")
+        b.fill_between(t, m[:, k] - 2 * se[:, k], m[:, k] + 2 * se[:, k], alpha=0.2)
+    b.axhline(0.0, color="k", lw=0.8)
+    b.set(xlabel="scored time [s]", ylabel="running exponent [1/s]", ylim=(-150, 400),
+          title=f"convergence, gap {diag.long_gap_m * 1e3:.2f} mm")
+    b.legend()
+    fig.tight_layout()
+    return fig

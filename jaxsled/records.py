@@ -286,7 +286,7 @@ def lock_folder(folder):
             continue
         try:
             with os.fdopen(fd, "w") as f:
-                json.dump(mine, f)
+                json.dump(mine, f)  # not atomic: the O_EXCL create is the lock; an empty file reads as a killed writer
         except OSError:
             path.unlink(missing_ok=True)
             raise

@@ -250,7 +250,7 @@ def whole_run_wear_ratio(cases, surrogate, mu_samples=None, t1_s=None, scheme=No
     """The paper's statistic over rails: for each case (one per track seed), both passes as whole runs
     and the RMS at 1700 m/s on the line through the 800-1700 m/s windows. cases: (case, TwoPass or
     None) pairs, a TwoPass already run being reused; the others run `solve.WHOLE_RUN_BATCH` at a time
-    (`run_two_pass_many`). Returns (per-run [without, with] [g], ratio of means and its SE)."""
+    (`run_two_pass_many`). Returns (per-run (without, with) in g, ratio of means and its SE)."""
     done = {i: r for i, (_, r) in enumerate(cases) if r is not None}
     fresh = [i for i in range(len(cases)) if i not in done]
     for k in range(0, len(fresh), WHOLE_RUN_BATCH):

@@ -95,6 +95,7 @@ nav:
       - jaxsled.identify: api/identify.md
       - jaxsled.loads: api/loads.md
       - jaxsled.lyapunov: api/lyapunov.md
+      - jaxsled.shadowing: api/shadowing.md
       - jaxsled.montecarlo: api/montecarlo.md
       - jaxsled.params: api/params.md
       - jaxsled.plots: api/plots.md

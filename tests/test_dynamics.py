@@ -159,5 +159,5 @@ def test_batched_whole_runs_do_not_depend_on_their_batch(paper_case):
     assert a[0].ys.shape == alone.ys.shape
     np.testing.assert_allclose(a[0].ys[:k], alone.ys[:k], rtol=1e-9, atol=1e-12)
     short = eqx.tree_at(lambda c: c.track, cases[1], jaxsled.track.flat_profile(10.0))
-    with pytest.raises(ValueError, match="simulate_many: case 1 differs from case 0 .* the shape of an array"):
+    with pytest.raises(ValueError, match=r"simulate_many: case 1 differs from case 0 at track.heights_m: shape \(144402,\) against \(201,\)"):
         solve.simulate_many([cases[0], short], 0.0, t1)

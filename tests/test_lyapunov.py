@@ -115,8 +115,8 @@ def test_sled_exponents_have_an_unstable_part(paper_case):
     gradient's explosion implies (tens to hundreds per second), the spectrum is ordered, and the sum
     is negative (a damped system)."""
     r = lyapunov.lyapunov_exponents(paper_case, WINDOW, [1, 2], segment_s=1e-3)
-    e = r["exponents"]
-    assert e.shape == (2, 12) and r["running"].shape == (2, 180, 12)
+    e = r.exponents
+    assert e.shape == (2, 12) and r.running.shape == (2, 180, 12) and r.unstable_count() >= 1
     assert np.all(np.diff(e, axis=1) <= 1e-9)
     assert np.all((e[:, 0] > 20) & (e[:, 0] < 1000)) and np.all(e.sum(axis=1) < 0)
 
@@ -135,3 +135,27 @@ def test_bad_settings_refused(paper_case):
         lyapunov.tangent_check(paper_case, y0, 9.2, np.ones(7))
     with pytest.raises(ValueError, match=r"flow: scheme tsit5.* is adaptive; expected a fixed-step scheme"):
         lyapunov.flow(paper_case, y0, 9.2, 1e-3, solve.adaptive())
+
+
+def test_late_exponents_remove_the_start_transient():
+    """A running estimate lambda + C / T (the start's transient) gives lambda back exactly."""
+    t = np.arange(1, 101) * 1e-3
+    running = np.stack([80.0 + 7.0 / t, -1.0 + 0.5 / t], axis=1)[None].repeat(3, axis=0)
+    ex = lyapunov.Exponents(running[:, -1], running, t, np.arange(3))
+    assert np.allclose(lyapunov.late_exponents(ex), [80.0, -1.0], atol=1e-9)
+    assert ex.running[:, -1, 0].mean() > 140  # the running value itself is far off
+
+
+def test_lyapunov_job_quick(tmp_path):
+    """The job writes its JSON (exponents per gap, u, the long window's convergence) and figure."""
+    import json
+
+    from experiments import lyapunov as job
+
+    job.main(["--quick", "--quiet", "--out", str(tmp_path)])
+    out = json.loads((tmp_path / "lyapunov.json").read_text())
+    row = out["by_gap"][0]
+    assert out["tracks"] == 4 and row["gap_mm"] == 1.9 and len(row["exponents_per_s"]) == 12
+    assert row["exponents_per_s"][0] > 0 and 1 <= row["unstable_count"] <= 6 and row["e_fold_ms"] > 0
+    assert len(out["long_window"]["running_mean_per_s"]) == len(out["long_window"]["times_s"]) > 10
+    assert (tmp_path / "lyapunov.png").stat().st_size > 10_000

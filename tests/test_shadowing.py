@@ -1,0 +1,72 @@
+"""NILSS's least squares against a dense KKT solve, and its derivative on a system with a known one."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsled import shadowing
+
+
+def test_nilss_solve_matches_a_dense_kkt_solve():
+    """The Schur-complement solve of min sum |W_k a_k + V_k|^2, a_i = R_{i-1} a_{i-1} + b_{i-1}, equals
+    the dense KKT system's solution, and the constraints hold."""
+    rng = np.random.default_rng(0)
+    K, n, u, p = 7, 5, 2, 2
+    R, b = rng.standard_normal((K, u, u)), rng.standard_normal((K, p, u))
+    W, V = rng.standard_normal((K, n, u)), rng.standard_normal((K, n, p))
+    a = np.asarray(shadowing.nilss_solve(*(jnp.asarray(x) for x in (R, b, W, V))))
+    for j in range(p):
+        N, M = K * u, (K - 1) * u
+        H, g = np.zeros((N, N)), np.zeros(N)
+        B, c = np.zeros((M, N)), np.zeros(M)
+        for k in range(K):
+            H[k * u:(k + 1) * u, k * u:(k + 1) * u] = W[k].T @ W[k]
+            g[k * u:(k + 1) * u] = W[k].T @ V[k][:, j]
+        for i in range(1, K):
+            B[(i - 1) * u:i * u, i * u:(i + 1) * u] = np.eye(u)
+            B[(i - 1) * u:i * u, (i - 1) * u:i * u] = -R[i - 1]
+            c[(i - 1) * u:i * u] = b[i - 1][j]
+        kkt = np.block([[H, B.T], [B, np.zeros((M, M))]])
+        dense = np.linalg.solve(kkt, np.concatenate([-g, c]))[:N].reshape(K, u)
+        np.testing.assert_allclose(a[:, j], dense, atol=1e-12)
+        for i in range(1, K):
+            np.testing.assert_allclose(a[i, j], R[i - 1] @ a[i - 1, j] + b[i - 1, j], atol=1e-12)
+
+
+def test_nilss_on_a_stable_forced_system_is_the_tangent():
+    """With no unstable direction the shadowing derivative is the plain tangent's: a damped oscillator
+    x'' + 2 zeta w x' + w^2 x = cos(t) driven for long, <x^2> = 1 / (2 ((w^2 - 1)^2 + (2 zeta w)^2)); d/dw
+    in closed form, recovered with u = 1 (the least-damped direction carried, its coefficient fitted)."""
+    zeta, w0, h, n_steps, K = 0.05, 2.0, 0.01, 100, 400
+
+    def rhs(y, w):
+        return jnp.array([y[1], -2 * zeta * w * y[1] - w**2 * y[0] + jnp.cos(y[3]), y[0] ** 2, 1.0])
+
+    def segment(y, w):
+        def one(y, _):
+            k1 = rhs(y, w)
+            k2 = rhs(y + 0.5 * h * k1, w)
+            k3 = rhs(y + 0.5 * h * k2, w)
+            k4 = rhs(y + h * k3, w)
+            return y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), None
+
+        return jax.lax.scan(one, y, None, length=n_steps)[0]
+
+    def step(y, V, S):
+        full = jnp.zeros((4, V.shape[1])).at[:2].set(V)
+        y1, dy = jax.vmap(lambda v, s: jax.jvp(lambda a, b: segment(a, b[0]), (y, jnp.array([w0])), (v, s)),
+                          in_axes=(1, 1), out_axes=(None, 1))(full, S)
+        return y1.at[2].set(0.0), dy[:2], y1[2], dy[2], jnp.asarray(True)
+
+    y0 = jnp.zeros(4)
+    for _ in range(20):  # forget the start: 20 x 1 time unit, e^-2 each
+        y0 = segment(y0, w0).at[2].set(0.0)
+    R, b, W, V, dIw, dIv, _, ok = shadowing.nilss_segments(step, y0, K, 1, 1, 2, jax.random.PRNGKey(0))
+    d, _ = shadowing.nilss_derivative(R, b, W, V, dIw, dIv, K * n_steps * h)
+
+    def mean_square(w):
+        return 0.5 / ((w**2 - 1) ** 2 + (2 * zeta * w) ** 2)
+
+    exact = (mean_square(w0 + 1e-6) - mean_square(w0 - 1e-6)) / 2e-6
+    assert bool(ok)
+    assert abs(float(d[0]) - exact) < 0.02 * abs(exact), (float(d[0]), exact)

@@ -2,7 +2,8 @@
 
 On --tracks rails (seeds from --seed), the exponents of the window's scored part (Benettin: vmapped
 jvps re-orthonormalised by QR every --segment-ms) at each of --gaps-mm, and on one window of
---long-s seconds at the case's gap (the running estimates against the window length). They set the
+--long-s seconds that ends with the run, at the case's gap (the running estimates against the
+window length). They set the
 segment length (about one e-fold, 1 / lambda_1) and the number u of unstable directions that a
 shadowing estimator propagates. Writes lyapunov.json, then lyapunov.png, to --out.
 
@@ -47,14 +48,17 @@ def main(argv=None):
 
     import jaxsled
     from jaxsled import lyapunov, montecarlo, plots, records
+    from jaxsled.dynamics import VX
 
     t0 = time.perf_counter()
     case = jaxsled.load_case(a.case_folder)
     window = montecarlo.Window(duration_s=0.04, settle_s=0.01) if a.quick else montecarlo.Window()
     seeds = np.arange(a.seed, a.seed + a.tracks)
     log = _cli.log_fn(a)
-    diag = lyapunov.diagnostics(case, np.asarray(a.gaps_mm) * 1e-3, seeds, window, a.long_s, a.segment_ms * 1e-3,
-                                progress=log)
+    run = jaxsled.simulate(case)  # the long window ends with the run (its top speeds)
+    long_window = montecarlo.Window.ending(run.ts, run.ys[:, VX], a.long_s, window.settle_s)
+    diag = lyapunov.diagnostics(case, np.asarray(a.gaps_mm) * 1e-3, seeds, window, long_window,
+                                a.segment_ms * 1e-3, progress=log)
     out = lyapunov.summary(diag)
     out["wall_s"] = time.perf_counter() - t0
     records.write_json(a.out / "lyapunov.json", out, records.provenance(a.case_folder, a.case, seeds=seeds))

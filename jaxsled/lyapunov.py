@@ -234,14 +234,12 @@ class Diagnostics(eqx.Module):
     long_gap_m: float
 
 
-def diagnostics(case, gaps_m, seeds, window=montecarlo.Window(), long_duration_s=0.5, segment_s=1e-3,
-                long_gap_m=None, progress=None):
-    """Exponents at each gap [m] on `window`, and on one window of long_duration_s [s] (same start) at
-    long_gap_m (default: the case's front gap). progress(message) is called after each part."""
+def diagnostics(case, gaps_m, seeds, window, long_window, segment_s=1e-3, long_gap_m=None, progress=None):
+    """Exponents at each gap [m] on `window`, and on `long_window` (e.g. `montecarlo.Window.ending` a
+    run) at long_gap_m (default: the case's front gap). progress(message) is called after each part."""
     gaps_m = validate.gap_m("diagnostics: gaps_m", gaps_m)
     long_gap_m = float(np.asarray(case.slippers.gap_m)[0]) if long_gap_m is None else float(
         validate.gap_m("diagnostics: long_gap_m", long_gap_m))
-    long_window = eqx.tree_at(lambda w: w.duration_s, window, float(long_duration_s))
     by_gap = []
     for g in gaps_m:
         by_gap.append(lyapunov_exponents(case.with_gap(float(g)), window, seeds, segment_s=segment_s))
@@ -279,5 +277,7 @@ def summary(diag):
                 exponents_per_s=run_m[-1].tolist(), unstable_count=diag.long.unstable_count(),
                 late_exponents_per_s=late_exponents(diag.long).tolist())
     w = diag.window
+    lw = diag.long_window
+    long.update(t_s=lw.t_s, vx_m_s=lw.vx_m_s, settle_s=lw.settle_s)
     return dict(window=dict(t_s=w.t_s, vx_m_s=w.vx_m_s, duration_s=w.duration_s, settle_s=w.settle_s),
                 segment_s=float(diag.long.times_s[0]), tracks=int(diag.long.seeds.size), by_gap=rows, long_window=long)

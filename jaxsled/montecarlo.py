@@ -53,6 +53,20 @@ class Window(eqx.Module):
             raise ValueError(f"Window: settle_s = {st} s, duration_s = {d} s; expected 0 <= settle_s < duration_s")
 
     @classmethod
+    def ending(cls, ts, vx, duration_s, settle_s=0.02, margin_m=20.0):
+        """The window of duration_s [s] that ends 1 ms before a run (times ts [s], speeds vx [m/s]) ends:
+        the longest span at the run's top speeds (for convergence with the window length)."""
+        ts = validate.increasing("Window.ending: ts", ts)
+        vx = validate.finite_array("Window.ending: vx", vx, min_size=2)
+        if vx.shape != ts.shape:
+            raise ValueError(f"Window.ending: vx has shape {vx.shape} for ts of {ts.shape}; expected one speed per time")
+        t0 = float(ts[-1]) - 1e-3 - float(duration_s)
+        if t0 < ts[0]:
+            raise ValueError(f"Window.ending: duration_s = {duration_s} s; expected at most the run's "
+                             f"{ts[-1] - ts[0]:g} s")
+        return cls(t0, float(np.interp(t0, ts, vx)), float(duration_s), settle_s, margin_m)
+
+    @classmethod
     def centred(cls, ts, vx, centre_m_s=1700.0, duration_s=0.2, settle_s=0.02, margin_m=20.0):
         """The window whose scored part is centred in time on the moment a run's speed vx(ts) [m/s] passes centre_m_s."""
         ts = validate.increasing("Window.centred: ts", ts)

@@ -1,13 +1,15 @@
-"""Compare gradient estimators of the expected Mach-5 RMS with respect to the gap: bias and variance per cost.
+"""The verdict on gradient estimators of the expected Mach-5 RMS against a high-precision reference.
 
-At each of --gaps-mm, the reference is the central finite difference of the ensemble mean on
---ref-tracks tracks (common tracks, step --h in u = (gap - 1 mm) / 2 mm). Each estimator runs on
-its own number of tracks (a disjoint seed range from the reference's); the table gives its mean and
-standard error, its bias against the reference (with the combined standard error), its wall time
-(second call, after compile) and its variance per unit cost, SE^2 x wall seconds (the variance an
-estimate costing one second would have). Writes estimators.json and estimators.md to --out.
+Reference: central differences of the ensemble mean at each of --gaps-mm on --ref-tracks common
+rails (seeds from 100000), at steps h and h/2 in u = (gap - 1 mm) / 2 mm (--h). Each estimator
+(finite differences, NILSS shadowing, truncated AD, AD as a control variate of finite differences)
+runs at every gap on --tracks other rails (seeds from 1000) and, where --scaling-tracks > 0, on that
+many (the SE's scaling); z = (g - g_ref) / sqrt(SE^2 + SE_ref^2), unbiased when every |z| < 2 and
+sum z^2 < chi^2_95; efficiency = per-rail variance x wall per rail over finite differences', for the
+gap alone and for 9 variables (three gaps, stiffnesses and dampings, per slipper) on --nine-tracks
+rails at the case's values. Writes estimators.json (after each part), then estimators.png, to --out.
 
-    python -m experiments.compare_estimators [--out DIR] [--quick]
+    python -m experiments.compare_estimators [--case C] [--ref-tracks 16384] [--tracks 1024] [--quick]
 """
 
 from __future__ import annotations
@@ -16,76 +18,74 @@ import time
 
 from experiments import _cli
 
+ESTIMATOR_NAMES = ("finite_difference", "shadowing", "truncated_2ms", "control_variate_truncated",
+                   "control_variate_shadowing")
 
-def main(argv=None):
-    p = _cli.parser(__doc__, "out/compare_estimators", quick=False, quiet=False)
-    p.add_argument("--gaps-mm", type=float, nargs="+", default=[1.5, 1.9, 2.5])
-    p.add_argument("--ref-tracks", type=int, default=None, help="tracks of the reference slopes (default 128)")
-    p.add_argument("--tracks", type=int, default=None, help="tracks per estimate (pathwise: a quarter; default 32)")
-    p.sized_defaults = {"ref_tracks": 128, "tracks": 32}
-    p.add_argument("--h", type=float, default=0.2, help="finite-difference step in u (default %(default)s = 0.4 mm; the tables in docs/results.md were measured with 0.1)")
-    p.add_argument("--quick", action="store_true", help="short windows and few tracks (a smoke test)")
+
+def parse(argv=None):
+    p = _cli.parser(__doc__, "out/compare_estimators", quick=True, quiet=True)
+    p.add_argument("--gaps-mm", type=float, nargs="+", default=None, help="gaps [mm] (default 1.2 1.6 1.9 2.2 2.6)")
+    p.add_argument("--ref-tracks", type=int, default=None, help="rails of the reference (default 16384)")
+    p.add_argument("--tracks", type=int, default=None, help="rails per estimate (default 1024)")
+    p.add_argument("--scaling-tracks", type=int, default=None, help="rails of the SE-scaling run (default 4096; 0: none)")
+    p.add_argument("--nine-tracks", type=int, default=None, help="rails of the 9-variable efficiency (default 128)")
+    p.add_argument("--h", type=float, default=0.1, help="reference and FD step in u (default %(default)s = 0.2 mm)")
+    p.add_argument("--estimators", nargs="+", default=list(ESTIMATOR_NAMES), choices=ESTIMATOR_NAMES)
+    p.sized_defaults = {"gaps_mm": [1.2, 1.6, 1.9, 2.2, 2.6], "ref_tracks": 16384, "tracks": 1024,
+                        "scaling_tracks": 4096, "nine_tracks": 128}
     a = p.parse_args(argv)
-    a.ref_tracks, a.tracks = _cli.sized(p, a, "ref_tracks", 8), _cli.sized(p, a, "tracks", 4)
+    for name, quick in (("gaps_mm", [1.9, 2.5]), ("ref_tracks", 64), ("tracks", 16), ("scaling_tracks", 0),
+                        ("nine_tracks", 8)):
+        setattr(a, name, _cli.sized(p, a, name, quick))
     _cli.check(p, a)
     for g in a.gaps_mm:
         if not 1.0 <= g <= 3.0:
             p.error(f"--gaps-mm {g}: expected gaps inside the design bounds 1.0-3.0 mm")
-    _cli.start()
+    if len(a.gaps_mm) > 9:
+        p.error(f"--gaps-mm: {len(a.gaps_mm)} gaps; expected at most 9 (the chi^2 table)")
+    for name in ("ref_tracks", "tracks", "nine_tracks"):
+        if getattr(a, name) < 8 or getattr(a, name) % 8:
+            p.error(f"--{name.replace('_', '-')} {getattr(a, name)}: expected a multiple of 8, at least 8")
+    if a.scaling_tracks and (a.scaling_tracks <= a.tracks or a.scaling_tracks % 8):
+        p.error(f"--scaling-tracks {a.scaling_tracks}: expected 0 or a multiple of 8 above --tracks {a.tracks}")
+    if not 0 < a.h <= 0.25:
+        p.error(f"--h {a.h}: expected a step in u in (0, 0.25]")
+    return a
+
+
+def main(argv=None):
+    a = parse(argv)
+    _cli.start(a)
     import numpy as np
 
     import jaxsled
-    from jaxsled import design, montecarlo, records
+    from jaxsled import design, montecarlo, plots, records, verdict
 
+    t0 = time.perf_counter()
+    log = _cli.log_fn(a)
     case = jaxsled.load_case(a.case_folder)
-    window = montecarlo.Window(duration_s=0.02, settle_s=0.005) if a.quick else montecarlo.Window()
-    n_ref, n = a.ref_tracks, a.tracks
+    window = montecarlo.Window(duration_s=0.04, settle_s=0.01) if a.quick else montecarlo.Window()
     space = design.Space.build(("gap_m",))
-    ref_seeds = np.arange(5000, 5000 + n_ref)
-    seeds = np.arange(1000, 1000 + n)
-    estimators = {  # name: (estimator, tracks)
-        "pathwise (whole window)": (design.Pathwise(), max(2, n // 4)),
-        "truncated (2 ms)": (design.Pathwise(horizon_s=0.002), n),
-        "truncated (10 ms)": (design.Pathwise(horizon_s=0.010), n),
-        "smoothed (sigma 0.2, 4 directions)": (design.Smoothed(sigma=0.2, directions=4, key=0), n),
-        f"finite difference (h {a.h})": (design.FiniteDifference(h=a.h), n),
-    }
-    rows = []
-    for g in a.gaps_mm:
-        u = space.to_unit([g * 1e-3])
-        ref = design.fd_gradient(case, space, u, ref_seeds, h=a.h, window=window)
-        print(f"[compare_estimators] gap {g} mm: reference {ref.grad[0]:.2f} +- {ref.se[0]:.2f} g/u "
-              f"({ref.windows} windows)", flush=True)
-        for name, (estimator, k) in estimators.items():
-            estimator(case, space, u, seeds[:k], window=window)  # compile
-            t = time.perf_counter()
-            est = estimator(case, space, u, seeds[:k], window=window)
-            wall = time.perf_counter() - t
-            bias = float(est.grad[0] - ref.grad[0])
-            comb = float(np.hypot(est.se[0], ref.se[0]))
-            rows.append(dict(gap_mm=g, estimator=name, tracks=int(k), grad_g_per_u=float(est.grad[0]),
-                             se=float(est.se[0]), reference=float(ref.grad[0]), reference_se=float(ref.se[0]),
-                             bias=bias, bias_in_combined_se=bias / comb if comb > 0 else float("inf"),
-                             wall_s=wall, windows=int(est.windows),
-                             variance_per_cost=float(est.se[0] ** 2 * wall)))
-            print(f"[compare_estimators]   {name}: {est.grad[0]:.4g} +- {est.se[0]:.3g} (bias {bias:+.3g}, "
-                  f"{bias / comb if comb > 0 else float('inf'):+.1f} SE) in {wall:.2f} s", flush=True)
-    records.write_json(a.out / "estimators.json", dict(rows=rows, window=dict(
-        duration_s=window.duration_s, settle_s=window.settle_s, vx_m_s=window.vx_m_s),
-        unit="g per unit u, u = (gap - 1 mm) / 2 mm", quick=a.quick), records.provenance(a.case_folder, a.case, seeds=seeds, reference_seeds=ref_seeds))
-    lines = ["| gap [mm] | estimator | tracks | dJ/du [g] | SE | reference | bias [SE] | wall [s] | SE^2 x wall |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| {r['gap_mm']} | {r['estimator']} | {r['tracks']} | {r['grad_g_per_u']:.4g} | {r['se']:.3g} | "
-                     f"{r['reference']:.3g} +- {r['reference_se']:.2g} | {r['bias_in_combined_se']:+.1f} | "
-                     f"{r['wall_s']:.2f} | {r['variance_per_cost']:.3g} |")
-    records.atomic_write_text(a.out / "estimators.md", "\n".join(lines) + "\n")
-    print("\n".join(lines))
-    return rows
+    gaps_m = np.asarray(a.gaps_mm) * 1e-3
+    ref_seeds, seeds = np.arange(100_000, 100_000 + a.ref_tracks), np.arange(1000, 1000 + a.tracks)
+    estimators = {"finite_difference": design.FiniteDifference(h=a.h), "shadowing": design.Shadowing(),
+                  "truncated_2ms": design.Pathwise(horizon_s=0.002),
+                  "control_variate_truncated": design.ControlVariate(h=a.h),
+                  "control_variate_shadowing": design.ControlVariate(base=design.Shadowing(), h=a.h)}
+    prov = records.provenance(a.case_folder, a.case, seeds=seeds, reference_seeds=ref_seeds)
+    nine = design.Space.build([f"{f}[{j}]" for f in ("gap_m", "stiffness", "damping") for j in range(3)], case=case)
+    out = verdict.compare(case, space, {k: estimators[k] for k in a.estimators}, gaps_m, ref_seeds, seeds,
+                          np.arange(1000, 1000 + a.scaling_tracks) if a.scaling_tracks else None, a.h, window,
+                          nine, nine.start(case, gap_m=1.9e-3), np.arange(50_000, 50_000 + a.nine_tracks),
+                          progress=log, on_part=lambda o: records.write_json(a.out / "estimators.json", o, prov))
+    out["quick"] = a.quick
+    records.write_json(a.out / "estimators.json", out, prov)
+    plots.save(plots.estimator_verdict(out), a.out / "estimators.png")
+    log(f"wrote {a.out}/ in {time.perf_counter() - t0:.1f} s")
+    return out
 
 
 cli = _cli.command_line(main)  # the command line: XLA host devices, one per allowed core
-
 
 if __name__ == "__main__":
     cli()

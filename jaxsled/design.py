@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from . import dynamics, montecarlo, solve, stats, validate
+from . import dynamics, montecarlo, shadowing, solve, stats, validate
 from .loads import G_M_S2
 from .montecarlo import DESIGN_FIELDS, Window
 
@@ -187,6 +187,7 @@ class Estimate(eqx.Module):
     windows: int
     wall_s: float
     name: str = eqx.field(static=True)
+    per_rail: np.ndarray | None = None  # (S, k): each rail's gradient sample, where the estimator has one
 
 
 def fd_gradient(case, space, u, seeds, h=0.2, window=Window(), scheme=None, tracks=None):
@@ -205,7 +206,7 @@ def fd_gradient(case, space, u, seeds, h=0.2, window=Window(), scheme=None, trac
     g, se = stats.mean_and_se(per_track)
     f = res.values_g.mean(axis=0)
     return Estimate(g, se, *(float(x) for x in stats.mean_and_se(f)), res.values_g.size,
-                    time.perf_counter() - t, "finite_difference")
+                    time.perf_counter() - t, "finite_difference", per_track)
 
 
 def smoothed_gradient(case, space, u, seeds, sigma=0.2, directions=4, key=0, window=Window(), scheme=None,
@@ -232,7 +233,7 @@ def smoothed_gradient(case, space, u, seeds, sigma=0.2, directions=4, key=0, win
     g, se = stats.mean_and_se(per_track)
     f = 0.5 * (plus + minus).mean(axis=0)  # per-track objective, smoothed
     return Estimate(g, se, *(float(x) for x in stats.mean_and_se(f)), res.values_g.size,
-                    time.perf_counter() - t, "smoothed")
+                    time.perf_counter() - t, "smoothed", per_track)
 
 
 def _window_rms_truncated(case, window, track, scheme, horizon_s):
@@ -293,7 +294,66 @@ def pathwise_gradient(case, space, u, seeds, window=Window(), scheme=None, track
     gm, gse = stats.mean_and_se(g)
     v = np.asarray(vals)
     return Estimate(gm, gse, *(float(x) for x in stats.mean_and_se(v)), int(v.size),
-                    time.perf_counter() - t, "pathwise" if horizon_s is None else f"truncated({horizon_s * 1e3:g} ms)")
+                    time.perf_counter() - t, "pathwise" if horizon_s is None else f"truncated({horizon_s * 1e3:g} ms)", g)
+
+
+def shadowing_gradient(case, space, u, seeds, n_unstable=4, segment_s=1e-3, window=Window(), scheme=None,
+                       tracks=None):
+    """NILSS on each rail (`shadowing.nilss_gradient`: u homogeneous tangents and one inhomogeneous per
+    variable, QR every segment_s [s]), averaged over the rails; `windows` counts one per rail."""
+    t = time.perf_counter()
+    u = space.check_point(u, "shadowing_gradient")
+    rms, g = shadowing.nilss_gradient(case, space, u, seeds, n_unstable, segment_s, window, scheme, tracks)
+    gm, gse = stats.mean_and_se(g)
+    return Estimate(gm, gse, *(float(x) for x in stats.mean_and_se(rms)), int(rms.size), time.perf_counter() - t,
+                    f"shadowing(u={n_unstable})", g)
+
+
+def control_variate_gradient(case, space, u, seeds, base, fd_tracks, h=0.1, group=8, key=0, window=Window(),
+                             scheme=None, tracks=None):
+    """AD as a control variate for finite differences: mean_M(a) + k mean_N(v (D_v - v . a)).
+
+    a: the base estimator's per-rail gradient on all M seeds; on the first N = fd_tracks of them, groups
+    of `group` rails share a random unit direction v (drawn from `key`), and D_v is the central
+    difference of step h along v on each rail. E[k v v^T] = I, so the estimate has the expectation of
+    the finite difference whatever a's bias; its variance falls by 1 - rho^2, rho the per-rail
+    correlation of D_v with v . a (`Estimate.per_rail` holds a)."""
+    t = time.perf_counter()
+    u = space.check_point(u, "control_variate_gradient")
+    seeds = np.asarray(seeds)
+    n_fd = int(fd_tracks)
+    if not 2 <= n_fd <= seeds.size or n_fd % group:
+        raise ValueError(f"control_variate_gradient: fd_tracks = {fd_tracks}; expected 2..{seeds.size} (the seeds) "
+                         f"and a multiple of group = {group}")
+    scheme = space.default_scheme(case) if scheme is None else scheme
+    tracks = montecarlo.window_tracks(case, window, seeds) if tracks is None else tracks
+    a_est = base(case, space, u, seeds, window, scheme, tracks)
+    if a_est.per_rail is None:
+        raise ValueError(f"control_variate_gradient: base {a_est.name} has no per-rail gradients")
+    a = np.asarray(a_est.per_rail)
+    k = u.size
+    rng = np.random.default_rng(key)
+    terms, values = [], []
+    for j in range(n_fd // group):
+        v = rng.standard_normal(k)
+        v /= np.linalg.norm(v)
+        rows = np.arange(j * group, (j + 1) * group)
+        sub = jax.tree.map(lambda x: x[rows], tracks)
+        res = montecarlo.evaluate(case, space.designs(np.stack([u + h * v, u - h * v])), seeds[rows], window, scheme,
+                                  sub)
+        d = (res.values_g[0] - res.values_g[1]) / (2 * h)
+        terms.append(k * v[None, :] * (d - a[rows] @ v)[:, None])
+        values.append(res.values_g.mean(axis=0))
+    corr = np.concatenate(terms)
+    am, cm = a.mean(axis=0), corr.mean(axis=0)
+    # the estimate is sum_{r<=N} (a_r / M + c_r / N) + sum_{r>N} a_r / M over independent rails
+    m, rest = seeds.size, a[n_fd:]
+    var = np.var(a[:n_fd] * n_fd / m + corr, axis=0, ddof=1) / n_fd
+    if rest.shape[0] > 1:
+        var = var + np.var(rest, axis=0, ddof=1) * rest.shape[0] / m**2
+    f = np.concatenate(values)
+    return Estimate(am + cm, np.sqrt(var), *(float(x) for x in stats.mean_and_se(f)),
+                    a_est.windows + 2 * n_fd, time.perf_counter() - t, f"control_variate({a_est.name}, N={n_fd})")
 
 
 def truncated_gradient(case, space, u, seeds, horizon_s=0.005, window=Window(), scheme=None, tracks=None):
@@ -354,8 +414,47 @@ class Pathwise(AbstractEstimator):
         return pathwise_gradient(case, space, u, seeds, window, scheme, tracks, self.horizon_s)
 
 
+class Shadowing(AbstractEstimator):
+    """`shadowing_gradient`: NILSS on each rail with n_unstable homogeneous tangents, QR every segment_s [s]."""
+
+    n_unstable: int = eqx.field(static=True, default=4)
+    segment_s: float = eqx.field(static=True, default=1e-3)
+
+    def __check_init__(self):
+        if not (isinstance(self.n_unstable, (int, np.integer)) and self.n_unstable >= 1):
+            raise ValueError(f"Shadowing.n_unstable = {self.n_unstable!r}; expected an integer >= 1")
+        if not (np.isfinite(self.segment_s) and 1e-5 <= self.segment_s <= 5e-3):
+            raise ValueError(f"Shadowing.segment_s = {self.segment_s} s; expected 1e-5-5e-3 s (below one e-fold)")
+
+    def __call__(self, case, space, u, seeds, window=Window(), scheme=None, tracks=None, iteration=0):
+        return shadowing_gradient(case, space, u, seeds, self.n_unstable, self.segment_s, window, scheme, tracks)
+
+
+class ControlVariate(AbstractEstimator):
+    """`control_variate_gradient`: `base` (an estimator with per-rail gradients) on every rail as the
+    control variate of central differences (step h) along random directions on fd_fraction of them."""
+
+    base: AbstractEstimator = Pathwise(horizon_s=0.002)
+    h: float = eqx.field(static=True, default=0.1)
+    fd_fraction: float = eqx.field(static=True, default=0.25)
+    group: int = eqx.field(static=True, default=8)
+
+    def __check_init__(self):
+        if not (np.isfinite(self.h) and 0 < self.h <= 0.5):
+            raise ValueError(f"ControlVariate.h = {self.h}; expected a unit-box step in (0, 0.5]")
+        if not 0 < self.fd_fraction <= 1:
+            raise ValueError(f"ControlVariate.fd_fraction = {self.fd_fraction}; expected a fraction in (0, 1]")
+
+    def __call__(self, case, space, u, seeds, window=Window(), scheme=None, tracks=None, iteration=0):
+        seeds = np.atleast_1d(seeds)
+        n_fd = max(self.group, int(round(self.fd_fraction * seeds.size / self.group)) * self.group)
+        return control_variate_gradient(case, space, u, seeds, self.base, n_fd, self.h, self.group, iteration,
+                                        window, scheme, tracks)
+
+
 ESTIMATORS = {"smoothed": Smoothed(), "truncated": Pathwise(horizon_s=0.005), "pathwise": Pathwise(),
-              "finite_difference": FiniteDifference()}  # by name, with their default settings
+              "finite_difference": FiniteDifference(), "shadowing": Shadowing(),
+              "control_variate": ControlVariate()}  # by name, with their default settings
 
 
 def estimator_from(estimator):

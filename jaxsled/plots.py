@@ -347,3 +347,28 @@ def lyapunov_figure(diag):
     b.legend()
     fig.tight_layout()
     return fig
+
+
+def estimator_verdict(result):
+    """The estimators' bias in combined SEs by gap (|z| < 2 shaded) and their efficiency against
+    finite differences (variance x cost; below 1 worth it) for one and for nine variables."""
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
+    gaps = result["gaps_mm"]
+    rows = result["estimators"]
+    for name, row in rows.items():
+        a.plot(gaps, row["z"], marker="o", label=row["name"])
+    a.axhspan(-2, 2, color="0.9")
+    a.set(xlabel="gap [mm]", ylabel="z = bias / combined SE", title=f"bias against {result['reference']['tracks']} rails")
+    a.legend(fontsize=7)
+    names = [r["name"] for r in rows.values()]
+    x = np.arange(len(names))
+    for off, key, label in ((-0.2, "efficiency_1", "1 variable"), (0.2, "efficiency_9", "9 variables")):
+        vals = [r.get(key, np.nan) for r in rows.values()]
+        b.bar(x + off, vals, width=0.4, label=label)
+    b.axhline(1.0, color="k", lw=0.8)
+    b.set_yscale("log")
+    b.set_xticks(x, names, rotation=30, ha="right", fontsize=7)
+    b.set(ylabel="variance x cost / FD's", title="efficiency (targets 0.5 and 0.1)")
+    b.legend()
+    fig.tight_layout()
+    return fig

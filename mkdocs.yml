@@ -81,6 +81,7 @@ nav:
       - Devices and Dask workers: results/devices.md
       - float32 windows: results/float32.md
       - Lyapunov exponents: results/lyapunov.md
+      - Gradient estimators: results/estimators.md
       - History: changelog.md
   - API reference:
       - api/index.md
@@ -108,5 +109,6 @@ nav:
       - jaxsled.testdata: api/testdata.md
       - jaxsled.track: api/track.md
       - jaxsled.validate: api/validate.md
+      - jaxsled.verdict: api/verdict.md
       - jaxsled.wear: api/wear.md
       - jaxsled.workflow: api/workflow.md

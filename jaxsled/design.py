@@ -309,6 +309,23 @@ def shadowing_gradient(case, space, u, seeds, n_unstable=4, segment_s=1e-3, wind
                     f"shadowing(u={n_unstable})", g)
 
 
+def control_variate(a, v, d):
+    """AD as a control variate for differences: mean_M(a) + k mean_N(v (d - v . a)) and its SE.
+
+    a (M, k): per-rail AD gradients; v (N, k): unit directions of the first N rails (random, with
+    E[k v v^T] = I); d (N,): their central differences along v. The estimate's expectation is that of
+    the differences whatever a's bias. It is sum_{r<N} (a_r / M + c_r / N) + sum_{r>=N} a_r / M over
+    independent rails, c_r = k v_r (d_r - v_r . a_r), hence the SE."""
+    a, v, d = (np.asarray(x, dtype=np.float64) for x in (a, v, d))
+    m, k = a.shape
+    n = d.size
+    c = k * v * (d - np.sum(v * a[:n], axis=1))[:, None]
+    var = np.var(a[:n] * n / m + c, axis=0, ddof=1) / n
+    if m - n > 1:
+        var = var + np.var(a[n:], axis=0, ddof=1) * (m - n) / m**2
+    return a.mean(axis=0) + c.mean(axis=0), np.sqrt(var)
+
+
 def control_variate_gradient(case, space, u, seeds, base, fd_tracks, h=0.1, group=8, key=0, window=Window(),
                              scheme=None, tracks=None):
     """AD as a control variate for finite differences: mean_M(a) + k mean_N(v (D_v - v . a)).
@@ -317,7 +334,9 @@ def control_variate_gradient(case, space, u, seeds, base, fd_tracks, h=0.1, grou
     of `group` rails share a random unit direction v (drawn from `key`), and D_v is the central
     difference of step h along v on each rail. E[k v v^T] = I, so the estimate has the expectation of
     the finite difference whatever a's bias; its variance falls by 1 - rho^2, rho the per-rail
-    correlation of D_v with v . a (`Estimate.per_rail` holds a)."""
+    correlation of D_v with v . a (`Estimate.per_rail` holds a). With several variables the rails of a
+    group share their direction (one batched solve per group), so the SE, which treats rails as
+    independent, is slightly low; group=1 gives every rail its own direction."""
     t = time.perf_counter()
     u = space.check_point(u, "control_variate_gradient")
     seeds = np.asarray(seeds)
@@ -333,7 +352,7 @@ def control_variate_gradient(case, space, u, seeds, base, fd_tracks, h=0.1, grou
     a = np.asarray(a_est.per_rail)
     k = u.size
     rng = np.random.default_rng(key)
-    terms, values = [], []
+    dirs, diffs, values = [], [], []
     for j in range(n_fd // group):
         v = rng.standard_normal(k)
         v /= np.linalg.norm(v)
@@ -341,18 +360,12 @@ def control_variate_gradient(case, space, u, seeds, base, fd_tracks, h=0.1, grou
         sub = jax.tree.map(lambda x: x[rows], tracks)
         res = montecarlo.evaluate(case, space.designs(np.stack([u + h * v, u - h * v])), seeds[rows], window, scheme,
                                   sub)
-        d = (res.values_g[0] - res.values_g[1]) / (2 * h)
-        terms.append(k * v[None, :] * (d - a[rows] @ v)[:, None])
+        dirs.append(np.repeat(v[None, :], group, axis=0))
+        diffs.append((res.values_g[0] - res.values_g[1]) / (2 * h))
         values.append(res.values_g.mean(axis=0))
-    corr = np.concatenate(terms)
-    am, cm = a.mean(axis=0), corr.mean(axis=0)
-    # the estimate is sum_{r<=N} (a_r / M + c_r / N) + sum_{r>N} a_r / M over independent rails
-    m, rest = seeds.size, a[n_fd:]
-    var = np.var(a[:n_fd] * n_fd / m + corr, axis=0, ddof=1) / n_fd
-    if rest.shape[0] > 1:
-        var = var + np.var(rest, axis=0, ddof=1) * rest.shape[0] / m**2
+    est, se = control_variate(a, np.concatenate(dirs), np.concatenate(diffs))
     f = np.concatenate(values)
-    return Estimate(am + cm, np.sqrt(var), *(float(x) for x in stats.mean_and_se(f)),
+    return Estimate(est, se, *(float(x) for x in stats.mean_and_se(f)),
                     a_est.windows + 2 * n_fd, time.perf_counter() - t, f"control_variate({a_est.name}, N={n_fd})")
 
 

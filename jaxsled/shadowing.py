@@ -37,15 +37,38 @@ from . import dynamics, montecarlo, solve
 from .lyapunov import dynamic_slots, flow
 
 
-def nilss_segments(step, y0, n_segments, n_unstable, n_params, n_dyn, key):
+class Segments(eqx.Module):
+    """What NILSS's least squares needs from K segments: R (K, u, u) and b (K, p, u) of the QR at each
+    segment's end; W (K, n, u) and V (K, n, p), the homogeneous and inhomogeneous tangents at the ends
+    (perpendicular to the vector field where it is neutral); dIw (K, u) and dIv (K, p), the tangents
+    of the objective's accumulator increments; inc (K,), the increments; and, for an autonomous
+    system, xi_w (K, u), xi_v (K, p), the end tangents' components along the vector field, and
+    J_end (K,), the integrand at the ends (zeros otherwise); ok: every segment succeeded."""
+
+    R: jax.Array
+    b: jax.Array
+    W: jax.Array
+    V: jax.Array
+    dIw: jax.Array
+    dIv: jax.Array
+    inc: jax.Array
+    xi_w: jax.Array
+    xi_v: jax.Array
+    J_end: jax.Array
+    ok: jax.Array
+
+
+def nilss_segments(step, y0, n_segments, n_unstable, n_params, n_dyn, key, neutral=None):
     """Propagate the NILSS tangents over n_segments and collect what the least squares needs.
 
     step(y, V, S) -> (y1, V1, I, dI, ok): the state after one segment, the tangents V1 (n_dyn, m) of
     the dynamic coordinates at its end from V (n_dyn, m) at its start with parameter directions S
     (n_params, m) (m = n_unstable + n_params columns: the homogeneous ones first, with S = 0), the
     objective's accumulator increment I over the segment and its tangents dI (m,).
-    Returns (R (K, u, u), b (K, p, u), W_end (K, n, u), V_end (K, n, p), dIw (K, u), dIv (K, p),
-    I (K,), ok)."""
+    neutral(y) -> (f (n_dyn,), J): for an autonomous system, the vector field at y (the neutral,
+    time-shift direction, projected out of the tangents at every segment end and accounted for by
+    the time-dilation term) and the objective's integrand there; None for a forced system.
+    Returns `Segments`."""
     u, p = n_unstable, n_params
     q0 = jnp.linalg.qr(jax.random.normal(key, (n_dyn, u), dtype=jnp.float64))[0]
     s = jnp.concatenate([jnp.zeros((p, u)), jnp.eye(p)], axis=1)
@@ -53,17 +76,23 @@ def nilss_segments(step, y0, n_segments, n_unstable, n_params, n_dyn, key):
     def one(carry, _):
         y, q, vstar, ok = carry
         y1, v1, inc, di, ok1 = step(y, jnp.concatenate([q, vstar], axis=1), s)
+        if neutral is None:
+            xi, j_end = jnp.zeros(u + p), jnp.zeros(())
+        else:
+            f, j_end = neutral(y1)
+            xi = f @ v1 / (f @ f)
+            v1 = v1 - jnp.outer(f, xi)
         w_end, vs_end = v1[:, :u], v1[:, u:]
         q1, r1 = jnp.linalg.qr(w_end)
         sign = jnp.sign(jnp.diagonal(r1))
         q1, r1 = q1 * sign[None, :], r1 * sign[:, None]
         b1 = q1.T @ vs_end  # (u, p)
         vstar1 = vs_end - q1 @ b1
-        return (y1, q1, vstar1, ok & ok1), (r1, b1.T, w_end, vs_end, di[:u], di[u:], inc)
+        return (y1, q1, vstar1, ok & ok1), (r1, b1.T, w_end, vs_end, di[:u], di[u:], inc, xi[:u], xi[u:], j_end)
 
     init = (y0, q0, jnp.zeros((n_dyn, p)), jnp.asarray(True))
-    (_, _, _, ok), (R, b, W, V, dIw, dIv, inc) = jax.lax.scan(one, init, None, length=n_segments)
-    return R, b, W, V, dIw, dIv, inc, ok
+    (_, _, _, ok), out = jax.lax.scan(one, init, None, length=n_segments)
+    return Segments(*out, ok)
 
 
 def nilss_solve(R, b, W, V):
@@ -94,10 +123,16 @@ def nilss_solve(R, b, W, V):
     return -jnp.einsum("kij,kpj->kpi", Cinv, d + btl)
 
 
-def nilss_derivative(R, b, W, V, dIw, dIv, duration_s):
-    """d<integrand>/ds (p,) of the time average over duration_s [s] along the shadowing tangent."""
-    a = nilss_solve(R, b, W, V)
-    return (jnp.sum(dIv, axis=0) + jnp.einsum("ku,kpu->p", dIw, a)) / duration_s, a
+def nilss_derivative(seg, duration_s, first=0):
+    """d<integrand>/ds (p,) of the time average over the segments from `first` on (duration_s [s] in
+    all) along the shadowing tangent, with the time-dilation term sum_i xi_i (<J> - J(t_i+1)) / T of an
+    autonomous system (zero for a forced one), and the coefficients a (K, p, u)."""
+    a = nilss_solve(seg.R, seg.b, seg.W, seg.V)
+    sl = slice(first, None)
+    mean_j = jnp.sum(seg.inc[sl]) / duration_s
+    xi = seg.xi_v[sl] + jnp.einsum("ku,kpu->kp", seg.xi_w[sl], a[sl])  # (K, p)
+    dilation = jnp.einsum("kp,k->p", xi, mean_j - seg.J_end[sl])
+    return (jnp.sum(seg.dIv[sl], axis=0) + jnp.einsum("ku,kpu->p", seg.dIw[sl], a[sl]) + dilation) / duration_s, a
 
 
 def _state_scale(case):
@@ -138,14 +173,12 @@ def _window_nilss(case, space, u_point, window, track, scheme, n_unstable, segme
         # the accumulator's tangent starts at 0 on every segment: its end value is the increment's
         return (y1, t + segment_s), dy[keep] / scale[:, None], y1[dynamics.AY2] - yy[dynamics.AY2], dy[dynamics.AY2], ok
 
-    R, b, W, V, dIw, dIv, inc, ok = nilss_segments(step, (y0, t0), n_seg, n_unstable, u_point.shape[0], keep.size,
-                                                   key)
+    seg = nilss_segments(step, (y0, t0), n_seg, n_unstable, u_point.shape[0], keep.size, key)
     scored = window.duration_s - window.settle_s
-    ms = jnp.sum(inc[n_settle:]) / scored  # the segments' own trajectory (its steps restart at each segment)
-    a = nilss_solve(R, b, W, V)
-    dms = (jnp.sum(dIv[n_settle:], axis=0) + jnp.einsum("ku,kpu->p", dIw[n_settle:], a[n_settle:])) / scored
+    ms = jnp.sum(seg.inc[n_settle:]) / scored  # the segments' own trajectory (its steps restart at each segment)
+    dms, _ = nilss_derivative(seg, scored, first=n_settle)
     rms = jnp.sqrt(ms)
-    return rms, dms / (2.0 * rms), ok
+    return rms, dms / (2.0 * rms), seg.ok
 
 
 @eqx.filter_jit

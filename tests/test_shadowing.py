@@ -61,12 +61,54 @@ def test_nilss_on_a_stable_forced_system_is_the_tangent():
     y0 = jnp.zeros(4)
     for _ in range(20):  # forget the start: 20 x 1 time unit, e^-2 each
         y0 = segment(y0, w0).at[2].set(0.0)
-    R, b, W, V, dIw, dIv, _, ok = shadowing.nilss_segments(step, y0, K, 1, 1, 2, jax.random.PRNGKey(0))
-    d, _ = shadowing.nilss_derivative(R, b, W, V, dIw, dIv, K * n_steps * h)
+    seg = shadowing.nilss_segments(step, y0, K, 1, 1, 2, jax.random.PRNGKey(0))
+    d, _ = shadowing.nilss_derivative(seg, K * n_steps * h)
 
     def mean_square(w):
         return 0.5 / ((w**2 - 1) ** 2 + (2 * zeta * w) ** 2)
 
     exact = (mean_square(w0 + 1e-6) - mean_square(w0 - 1e-6)) / 2e-6
-    assert bool(ok)
+    assert bool(seg.ok)
     assert abs(float(d[0]) - exact) < 0.02 * abs(exact), (float(d[0]), exact)
+
+
+def _lorenz(y, rho, sigma=10.0, beta=8.0 / 3.0):
+    return jnp.array([sigma * (y[1] - y[0]), y[0] * (rho - y[2]) - y[1], y[0] * y[1] - beta * y[2]])
+
+
+def test_nilss_recovers_lorenz_dz_drho():
+    """Lorenz 63 at rho = 28: d<z>/d rho = 1.01 (Wang, Hu & Blonigan, J. Comput. Phys. 267, 2014; NILSS
+    gives 0.997-1.04 with 20-100 segments, Ni & Wang 2017) with u = 1 (the one positive exponent; the
+    neutral direction projected out, with the time-dilation term), 200 segments of 1 time unit.
+    Without the time dilation (a forced system's NILSS on this autonomous one) it is off: 0.89."""
+    h, n_steps, K = 0.005, 200, 200
+
+    def rhs(y, rho):
+        return jnp.concatenate([_lorenz(y[:3], rho), y[2:3]])
+
+    def segment(y, rho):
+        def one(y, _):
+            k1 = rhs(y, rho)
+            k2 = rhs(y + 0.5 * h * k1, rho)
+            k3 = rhs(y + 0.5 * h * k2, rho)
+            k4 = rhs(y + h * k3, rho)
+            return y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), None
+
+        return jax.lax.scan(one, y, None, length=n_steps)[0]
+
+    def step(y, V, S):
+        full = jnp.zeros((4, V.shape[1])).at[:3].set(V)
+        y1, dy = jax.vmap(lambda v, s: jax.jvp(lambda a, b: segment(a, b[0]), (y, jnp.array([28.0])), (v, s)),
+                          in_axes=(1, 1), out_axes=(None, 1))(full, S)
+        return y1.at[3].set(0.0), dy[:3], y1[3], dy[3], jnp.asarray(True)
+
+    def neutral(y):
+        return _lorenz(y[:3], 28.0), y[2]
+
+    y0 = jnp.array([1.0, 1.0, 28.0, 0.0])
+    for _ in range(10):
+        y0 = segment(y0, 28.0).at[3].set(0.0)
+    seg = jax.jit(lambda y: shadowing.nilss_segments(step, y, K, 1, 1, 3, jax.random.PRNGKey(1), neutral))(y0)
+    d, _ = shadowing.nilss_derivative(seg, K * n_steps * h)
+    assert bool(seg.ok)
+    assert 0.99 < float(d[0]) < 1.04, float(d[0])

@@ -184,7 +184,7 @@ def test_wear_rates_refuse_unit_mistakes_and_shapes():
     ("reproduce_paper", ["--scheme", "bogus"], "argument --scheme: invalid choice: 'bogus'"),
     ("reproduce_paper", ["--seed", "-1"], "--seed -1: expected an integer seed in 0..2\\*\\*32-1"),
     ("window_vs_full", ["--gaps-mm", "1900"], "--gaps-mm 1900.0: expected a gap in millimetres"),
-    ("compare_estimators", ["--quick", "--tracks", "8"], "--quick runs 4 tracks"),
+    ("compare_estimators", ["--quick", "--tracks", "8"], "--quick runs 16 tracks"),
 ])
 def test_command_lines_refuse_bad_flags(job, argv, message, tmp_path, capsys):
     import importlib

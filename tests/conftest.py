@@ -38,3 +38,17 @@ def paper_case():
 def release_case():
     """The release-0.1.0 reconstruction (light damping: contacts in every short window)."""
     return jaxsled.load_case("dang2022_release")
+
+
+def rk4_segment(rhs, y, p, h, n_steps):
+    """n_steps classical RK4 steps of y' = rhs(y, p) from y (a test's reference integrator, traceable)."""
+    import jax
+
+    def one(y, _):
+        k1 = rhs(y, p)
+        k2 = rhs(y + 0.5 * h * k1, p)
+        k3 = rhs(y + 0.5 * h * k2, p)
+        k4 = rhs(y + h * k3, p)
+        return y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), None
+
+    return jax.lax.scan(one, y, None, length=n_steps)[0]

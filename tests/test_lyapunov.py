@@ -11,6 +11,8 @@ import jaxsled
 from jaxsled import lyapunov, montecarlo, solve
 from jaxsled.contact import ExactContact, SmoothContact, impact_force
 
+from .conftest import rk4_segment
+
 WINDOW = montecarlo.Window()
 
 
@@ -84,14 +86,7 @@ def _lorenz(y, sigma=10.0, rho=28.0, beta=8.0 / 3.0):
 
 
 def _rk4(y, h=0.005, n=20):
-    def one(y, _):
-        k1 = _lorenz(y)
-        k2 = _lorenz(y + 0.5 * h * k1)
-        k3 = _lorenz(y + 0.5 * h * k2)
-        k4 = _lorenz(y + h * k3)
-        return y + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4), None
-
-    return jax.lax.scan(one, y, None, length=n)[0]
+    return rk4_segment(lambda yy, _: _lorenz(yy), y, None, h, n)
 
 
 def test_benettin_recovers_lorenz_exponents():

@@ -6,6 +6,8 @@ import numpy as np
 
 from jaxsled import shadowing
 
+from .conftest import rk4_segment
+
 
 def test_nilss_solve_matches_a_dense_kkt_solve():
     """The Schur-complement solve of min sum |W_k a_k + V_k|^2, a_i = R_{i-1} a_{i-1} + b_{i-1}, equals
@@ -43,14 +45,7 @@ def test_nilss_on_a_stable_forced_system_is_the_tangent():
         return jnp.array([y[1], -2 * zeta * w * y[1] - w**2 * y[0] + jnp.cos(y[3]), y[0] ** 2, 1.0])
 
     def segment(y, w):
-        def one(y, _):
-            k1 = rhs(y, w)
-            k2 = rhs(y + 0.5 * h * k1, w)
-            k3 = rhs(y + 0.5 * h * k2, w)
-            k4 = rhs(y + h * k3, w)
-            return y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), None
-
-        return jax.lax.scan(one, y, None, length=n_steps)[0]
+        return rk4_segment(rhs, y, w, h, n_steps)
 
     def step(y, V, S):
         full = jnp.zeros((4, V.shape[1])).at[:2].set(V)
@@ -87,14 +82,7 @@ def test_nilss_recovers_lorenz_dz_drho():
         return jnp.concatenate([_lorenz(y[:3], rho), y[2:3]])
 
     def segment(y, rho):
-        def one(y, _):
-            k1 = rhs(y, rho)
-            k2 = rhs(y + 0.5 * h * k1, rho)
-            k3 = rhs(y + 0.5 * h * k2, rho)
-            k4 = rhs(y + h * k3, rho)
-            return y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), None
-
-        return jax.lax.scan(one, y, None, length=n_steps)[0]
+        return rk4_segment(rhs, y, rho, h, n_steps)
 
     def step(y, V, S):
         full = jnp.zeros((4, V.shape[1])).at[:3].set(V)

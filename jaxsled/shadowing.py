@@ -34,7 +34,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import dynamics, montecarlo, solve
+from .loads import G_M_S2
 from .lyapunov import dynamic_slots, flow
+from .track import check_seeds
 
 
 class Segments(eqx.Module):
@@ -171,7 +173,8 @@ def _window_nilss(case, space, u_point, window, track, scheme, n_unstable, segme
 
         y1, dy, ok = jax.vmap(col, in_axes=(1, 1), out_axes=(None, 1, None))(full, S)
         # the accumulator's tangent starts at 0 on every segment: its end value is the increment's
-        return (y1, t + segment_s), dy[keep] / scale[:, None], y1[dynamics.AY2] - yy[dynamics.AY2], dy[dynamics.AY2], ok
+        inc = y1[dynamics.AY2] - yy[dynamics.AY2]
+        return (y1, t + segment_s), dy[keep] / scale[:, None], inc, dy[dynamics.AY2], ok
 
     seg = nilss_segments(step, (y0, t0), n_seg, n_unstable, u_point.shape[0], keep.size, key)
     scored = window.duration_s - window.settle_s
@@ -187,11 +190,15 @@ def _nilss_batch(case, space, u_point, window, tracks, scheme, n_unstable, segme
                                                   kk))(tracks, keys)
 
 
-def nilss_gradient(case, space, u, seeds, n_unstable=3, segment_s=1e-3, window=montecarlo.Window(), scheme=None,
+def nilss_gradient(case, space, u, seeds, n_unstable=4, segment_s=1e-3, window=montecarlo.Window(), scheme=None,
                    tracks=None, key=0):
-    """NILSS estimate of dJ/du [g per unit of u] of the expected window RMS J, per rail and averaged:
-    returns (per-rail RMS [g] (S,), per-rail gradient (S, k))."""
-    seeds = np.atleast_1d(seeds)
+    """NILSS estimate of dJ/du [g per unit of u] of the window RMS J on each rail: returns (per-rail
+    RMS [g] (S,), per-rail gradient (S, k)). segment_s must divide the settle time and the window."""
+    seeds = check_seeds(seeds, "nilss_gradient: seeds")
+    for name, span in (("settle_s", window.settle_s), ("duration_s", window.duration_s)):
+        if abs(span / segment_s - round(span / segment_s)) > 1e-6:
+            raise ValueError(f"nilss_gradient: segment_s = {segment_s} s does not divide the window's {name} "
+                             f"({span:g} s); expected a divisor")
     scheme = space.default_scheme(case) if scheme is None else scheme
     u = space.check_point(u, "nilss_gradient")
     tracks = montecarlo.window_tracks(case, window, seeds) if tracks is None else tracks
@@ -200,7 +207,5 @@ def nilss_gradient(case, space, u, seeds, n_unstable=3, segment_s=1e-3, window=m
                                  int(n_unstable), float(segment_s), keys)
     if not np.all(np.asarray(ok)):
         raise solve.SimulationError("nilss_gradient: a window's solve failed")
-    from .loads import G_M_S2
-
     return np.asarray(rms) / G_M_S2, np.asarray(grad) / G_M_S2
 

@@ -387,14 +387,12 @@ def evaluate_points(case, parameters, points, evaluation, speed_wins, scheme=Non
 
 def _failure(codes, dcodes, rms_g, scheme):
     """What went wrong in one point's windows (codes (C, S), diagnostic codes (S_d,), RMS (C, S)), in words."""
-    import diffrax
-
     codes, dcodes = np.asarray(codes), np.asarray(dcodes)
     all_codes = np.r_[codes.ravel(), dcodes.ravel()]
     if np.any(all_codes != 0):
         first = int(all_codes[np.flatnonzero(all_codes)[0]])
         what = ("the sled ran past the end of its rail segment" if first == montecarlo.OFF_SEGMENT
-                else diffrax.RESULTS._index_to_message.get(first, f"result code {first}"))
+                else solve.result_message(first))
         return (f"{int(np.sum(all_codes != 0))} of {all_codes.size} windows failed at {scheme.name} "
                 f"(first: {what})")
     return f"{int(np.sum(~np.isfinite(rms_g)))} of {np.size(rms_g)} window RMS values not finite at {scheme.name}"

@@ -346,12 +346,18 @@ def solve(case, y0, t0_s, t1_s, scheme, save, max_steps, adjoint=None, progress=
 _solve_jit = eqx.filter_jit(solve)
 
 
+def result_message(code):
+    """diffrax's message for a result code (the one place that reads diffrax's private table)."""
+    table = diffrax.RESULTS._index_to_message
+    return table[int(code)] if 0 <= int(code) < len(table) else f"result code {int(code)}"
+
+
 def check(ts, ys, result, case, t1_s, what="simulation"):
     """Raise SimulationError for a failed solver result, a non-finite state or leaving the track profile."""
     codes = np.ravel(np.asarray(result._value))
     if np.any(codes != 0):
         first = int(codes[np.flatnonzero(codes)[0]])
-        msg = diffrax.RESULTS._index_to_message[first]
+        msg = result_message(first)
         raise SimulationError(f"{what}: the solver failed before t = {t1_s} s ({msg}); "
                               f"{int(np.sum(codes != 0))} of {codes.size} runs failed")
     y = np.asarray(ys)

@@ -338,3 +338,34 @@ def require_free_space(folder, bytes_needed):
                          f"{_size_text(bytes_needed)} there; expected at least that much free space (free some "
                          "space or choose another output folder)")
     return free
+
+
+def bitwise_differences(before, after, path="numbers"):
+    """Where two JSON trees of numbers (dicts, lists, numbers, null for NaN) differ bit for bit: a list of
+    'path: what differs' (a missing key, a shape, the values: how many and the largest difference),
+    empty where every leaf is np.array_equal (null equal to null)."""
+    if isinstance(before, dict) or isinstance(after, dict):
+        if not (isinstance(before, dict) and isinstance(after, dict)):
+            return [f"{path}: {type(before).__name__} against {type(after).__name__}"]
+        missing = [f"{path}.{k}: only in {'before' if k in before else 'after'}" for k in sorted(before.keys() ^
+                                                                                                 after.keys())]
+        return missing + [d for k in before if k in after for d in bitwise_differences(before[k], after[k],
+                                                                                      f"{path}.{k}")]
+    try:
+        a, b = (np.asarray(_nan_for_null(x), dtype=np.float64) for x in (before, after))
+    except (TypeError, ValueError):
+        return [] if before == after else [f"{path}: {before!r} against {after!r}"]
+    if a.shape != b.shape:
+        return [f"{path}: shape {a.shape} against {b.shape}"]
+    if np.array_equal(a, b, equal_nan=True):
+        return []
+    bad = ~((a == b) | (np.isnan(a) & np.isnan(b)))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rel = np.nanmax(np.abs(a - b)[bad] / np.abs(a)[bad])
+    return [f"{path}: {int(bad.sum())} of {a.size} values differ (largest relative difference {rel:.3g})"]
+
+
+def _nan_for_null(x):
+    if isinstance(x, list):
+        return [_nan_for_null(v) for v in x]
+    return np.nan if x is None else x

@@ -1,0 +1,229 @@
+"""Regression check: the key jobs' summary numbers on the built-in case, recorded before a refactor and
+checked after it (issue 21: every job's numbers unchanged, bitwise where the arithmetic is the same,
+otherwise the ensemble statistics within 1 paired standard error on >= 512 rails).
+
+Parts (`PARTS`), each a dict of named numbers (arrays as nested lists):
+- window_rms: per-rail Mach-5 window RMS [g] on 4 rails at 1.2 / 1.9 / 2.6 mm (optimise_gap's sweep);
+- window_diagnostics: the front slipper's contact statistics on 4 rails (identify_case's diagnostics);
+- whole_run: `analysis.summarise` of the whole paper run and its end state (reproduce_paper);
+- wear: the two-pass workflow's wear and pass-2 summary (friction_wear);
+- lyapunov: 4 exponents on 2 rails of a 40 ms window (lyapunov);
+- gradients: NILSS (u = 2) and truncated AD (2 ms) per-rail gradients on 2 rails of a 40 ms window;
+- ensemble: the window RMS at the three gaps on --rails rails: per-rail values, means and SEs.
+
+    python -m experiments.check_unchanged --record tests/data/unchanged_before.json [--rails 512]
+    python -m experiments.check_unchanged --check tests/data/unchanged_before.json [--parts window_rms ...]
+
+--check compares every number bitwise (np.array_equal, NaN equal to NaN); where the ensemble differs,
+it passes when each gap's paired mean difference (after - before, per rail) is within 1 paired SE.
+Exit status 1 when a part differs. The process runs on one core (as the tests do).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from experiments import _cli
+
+GAPS_M = (1.2e-3, 1.9e-3, 2.6e-3)
+RAIL_SEEDS = tuple(range(1000, 1004))
+ENSEMBLE_FIRST_SEED = 20_000
+PARTS = ("window_rms", "window_diagnostics", "whole_run", "wear", "lyapunov", "gradients", "ensemble")
+
+
+def parse(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    mode = p.add_mutually_exclusive_group(required=True)
+    mode.add_argument("--record", type=Path, metavar="PATH", help="write the numbers to PATH (JSON)")
+    mode.add_argument("--check", type=Path, metavar="PATH", help="compare the numbers with those in PATH")
+    p.add_argument("--rails", type=int, default=512, help="rails of the ensemble part (default %(default)s)")
+    p.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS), help="parts to compute (default all)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    a = p.parse_args(argv)
+    if a.rails < 2:
+        p.error(f"--rails {a.rails}: expected at least 2 (a standard error)")
+    if a.check is not None and not a.check.is_file():
+        p.error(f"--check {a.check}: no such file")
+    return a
+
+
+def _window_rms(case):
+    from jaxsled import montecarlo
+    import numpy as np
+
+    res = montecarlo.evaluate(case, {"gap_m": np.asarray(GAPS_M)}, seeds=RAIL_SEEDS, standard_error=False)
+    return dict(gaps_m=list(GAPS_M), seeds=list(RAIL_SEEDS), values_g=res.values_g.tolist())
+
+
+DIAGNOSTICS = ("onsets_top", "onsets_underside", "pressure_sq_sum_MPa2", "contact_steps", "max_abs_force_N",
+               "max_abs_pitch_rad")
+
+
+def _window_diagnostics(case):
+    import equinox as eqx
+    import jax
+    import numpy as np
+
+    from jaxsled import montecarlo, solve
+
+    window, scheme = montecarlo.Window(), solve.default_scheme(case)
+    n = solve.bucket_steps(scheme.max_steps(window.duration_s))
+    run = eqx.filter_jit(lambda c, tr: jax.vmap(lambda t: montecarlo.window_diagnostics(c, window, t, scheme, n))(tr))
+    stats, codes = run(case, montecarlo.window_tracks(case, window, RAIL_SEEDS))
+    stats = np.asarray(stats)
+    return dict(codes=np.asarray(codes).tolist(), **{k: stats[:, i].tolist() for i, k in enumerate(DIAGNOSTICS)})
+
+
+def _whole_run(case):
+    import numpy as np
+
+    import jaxsled
+    from jaxsled import analysis
+
+    sol = jaxsled.simulate(case)
+    summary, _ = analysis.summarise(sol, case)
+    end = {f"end_{k}": float(v) for k, v in zip(STATE, np.asarray(sol.ys)[-1])}
+    return dict(num_steps=int(sol.num_steps), **_numbers(summary), **end,
+                ts_end_s=float(np.asarray(sol.ts)[-1]))
+
+
+STATE = ("x_m", "vx_m_s", "y_m", "vy_m_s", "theta_rad", "omega_rad_s", "ay2_integral_m2_s3")
+
+
+def _wear(case):
+    from jaxsled import analysis, wear, workflow
+    from jaxsled.case import case_folder
+
+    res = workflow.run_two_pass(case, wear.load_case_surrogate(case_folder("dang2022")), log=lambda m: None)
+    s2, _ = analysis.summarise(res.pass2, res.case2)
+    wr = res.wear
+    return dict(rates_m_per_m=wr.rates_m_per_m.tolist(), height_end_m=float(wr.height_m[-1]),
+                height_max_m=float(wr.height_m.max()), s_end_m=float(wr.s_grid_m[-1]),
+                fit_rms_residual=res.friction_fit.get("rms_residual"),
+                pass1_rms_nonzero_pressure_MPa=res.inputs["rms_nonzero_pressure_MPa"].tolist(),
+                **{f"pass2_{k}": v for k, v in _numbers(s2).items()})
+
+
+def _short_window():
+    from jaxsled import montecarlo
+
+    return montecarlo.Window(duration_s=0.04, settle_s=0.01)
+
+
+def _lyapunov(case):
+    from jaxsled import lyapunov
+
+    ex = lyapunov.lyapunov_exponents(case, _short_window(), RAIL_SEEDS[:2], n_vectors=4)
+    return dict(exponents_1_s=ex.exponents.tolist(), running_10ms_1_s=ex.running[:, 9].tolist())
+
+
+def _gradients(case):
+    from jaxsled import design
+
+    space = design.Space.build(("gap_m",))
+    u = space.start(case, gap_m=1.9e-3)
+    nilss = design.shadowing_gradient(case, space, u, RAIL_SEEDS[:2], n_unstable=2, window=_short_window())
+    trunc = design.truncated_gradient(case, space, u, RAIL_SEEDS[:2], horizon_s=0.002, window=_short_window())
+    return dict(nilss_per_rail=nilss.per_rail, nilss_rms_g=nilss.objective_g, truncated_per_rail=trunc.per_rail,
+                truncated_grad=trunc.grad, truncated_rms_g=trunc.objective_g)
+
+
+def _ensemble(case, rails):
+    import numpy as np
+
+    from jaxsled import montecarlo
+
+    seeds = np.arange(ENSEMBLE_FIRST_SEED, ENSEMBLE_FIRST_SEED + rails)
+    res = montecarlo.evaluate(case, {"gap_m": np.asarray(GAPS_M)}, seeds=seeds)
+    return dict(gaps_m=list(GAPS_M), first_seed=ENSEMBLE_FIRST_SEED, rails=rails, values_g=res.values_g.tolist(),
+                mean_g=res.mean_g.tolist(), se_g=res.se_g.tolist())
+
+
+def _numbers(summary):
+    """The numeric entries of a summary dict (floats, ints, bools, lists of them)."""
+    keep = (int, float, bool, list, tuple, type(None))
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in summary.items() if isinstance(v, keep)}
+
+
+def compute(parts, rails=512, log=print):
+    """{part: its numbers} of the built-in case (`jaxsled.load_case("dang2022")`)."""
+    import jaxsled
+
+    case = jaxsled.load_case("dang2022")
+    jobs = dict(window_rms=_window_rms, window_diagnostics=_window_diagnostics, whole_run=_whole_run, wear=_wear,
+                lyapunov=_lyapunov, gradients=_gradients, ensemble=lambda c: _ensemble(c, rails))
+    out = {}
+    for name in parts:
+        log(f"[check_unchanged] {name}")
+        out[name] = jobs[name](case)
+    return out
+
+
+def provenance():
+    """records.provenance with the versions of diffrax and equinox (the bits depend on them too)."""
+    import diffrax
+    import equinox
+
+    from jaxsled import records
+
+    return records.provenance(case_name="dang2022", diffrax=diffrax.__version__, equinox=equinox.__version__)
+
+
+def ensemble_shift(before, after):
+    """Per gap: the paired mean difference after - before [g] over the rails and its SE."""
+    import numpy as np
+
+    from jaxsled.stats import mean_and_se
+
+    d = np.asarray(after["values_g"], dtype=float) - np.asarray(before["values_g"], dtype=float)
+    return mean_and_se(d, axis=1)
+
+
+def check(before, after):
+    """(report lines, whether every part agrees): bitwise per part, or for the ensemble within 1 paired SE."""
+    import numpy as np
+
+    from jaxsled import records
+
+    lines, ok = [], True
+    for part in after:
+        diff = records.bitwise_differences(before.get(part), after[part], part)
+        if not diff:
+            lines.append(f"{part}: bitwise equal")
+            continue
+        if part == "ensemble" and before[part]["rails"] == after[part]["rails"]:
+            shift, se = ensemble_shift(before[part], after[part])
+            within = bool(np.all(np.abs(shift) <= se))
+            lines.append(f"{part}: not bitwise ({len(diff)} fields); paired shift per gap "
+                         + ", ".join(f"{m:+.4g} +- {e:.3g} g" for m, e in zip(shift, se))
+                         + (": within 1 paired SE" if within else ": BEYOND 1 paired SE"))
+            ok &= within
+            continue
+        ok = False
+        lines += [f"{part}: DIFFERS"] + [f"  {d}" for d in diff]
+    return lines, ok
+
+
+def main(argv=None):
+    a = parse(argv)
+    _cli.start(a)
+    from jaxsled import records
+
+    log = _cli.log_fn(a)
+    got = records.jsonable(compute(a.parts, a.rails, log))
+    if a.record is not None:
+        a.record.parent.mkdir(parents=True, exist_ok=True)
+        records.write_json(a.record, dict(parts=got), provenance())
+        log(f"[check_unchanged] wrote {a.record}")
+        return 0
+    lines, ok = check(records.read_json(a.check, "recorded numbers")["parts"], got)
+    print("\n".join(lines))
+    return 0 if ok else 1
+
+
+cli = _cli.single_stream(main)
+
+if __name__ == "__main__":
+    sys.exit(cli())

@@ -97,12 +97,12 @@ def full_run(case, scheme, repeats):
     import numpy as np
 
     import jaxsled
-    from jaxsled import dynamics, runtime
+    from jaxsled import runtime
 
     sol, first, wall, walls = _first_and_median(lambda: jaxsled.simulate(case, scheme=scheme), repeats)
     steps = int(sol.num_steps)
     return dict(compile_s=first - wall, first_call_s=first, wall_s=wall, wall_s_repeats=walls, steps=steps,
-                us_per_step=wall / steps * 1e6, max_velocity_m_s=float(np.max(np.asarray(sol.ys)[:, dynamics.VX])),
+                us_per_step=wall / steps * 1e6, max_velocity_m_s=float(np.max(sol.ys.body.vx_m_s)),
                 runtime=runtime.describe())
 
 

@@ -44,8 +44,8 @@ def main(argv=None):
         return eqx.tree_at(lambda c: c.loads.thrust.ys, case0, np.where(after, pv[1], pv[0]) * thrust0)
 
     def run(pv):
-        ys = np.asarray(jaxsled.simulate(with_factors(pv)).ys)
-        return np.array([ys[:, dynamics.X].max(), ys[:, dynamics.VX].max()])
+        ys = dynamics.numpy(jaxsled.simulate(with_factors(pv)).ys)
+        return np.array([ys.body.x_m.max(), ys.body.vx_m_s.max()])
 
     pv, target, history = np.array([1.0, 1.0]), np.array([TARGET_S_M, TARGET_V_M_S]), []
     for it in range(a.iterations):

@@ -9,13 +9,15 @@ Parts (`PARTS`), each a dict of named numbers (arrays as nested lists):
 - wear: the two-pass workflow's wear and pass-2 summary (friction_wear);
 - lyapunov: 4 exponents on 2 rails of a 40 ms window (lyapunov);
 - gradients: NILSS (u = 2) and truncated AD (2 ms) per-rail gradients on 2 rails of a 40 ms window;
-- ensemble: the window RMS at the three gaps on --rails rails: per-rail values, means and SEs.
+- ensemble: the window RMS at the three gaps on --rails rails: per-rail values, means and SEs;
+- lyapunov_ensemble, gradients_ensemble: the lyapunov and gradients parts on --rails rails.
 
     python -m experiments.check_unchanged --record tests/data/unchanged_before.json [--rails 512]
-    python -m experiments.check_unchanged --check tests/data/unchanged_before.json [--parts window_rms ...]
+    python -m experiments.check_unchanged --check tests/data/unchanged_before.json [MORE.json] [--parts ...]
 
---check compares every number bitwise (np.array_equal, NaN equal to NaN); where the ensemble differs,
-it passes when each gap's paired mean difference (after - before, per rail) is within 1 paired SE.
+--check compares every number bitwise (np.array_equal, NaN equal to NaN) with the parts of the files
+given; where an ensemble part differs, it passes when each statistic's paired mean difference (after -
+before, per rail) is within 1 paired SE (the SE of the per-rail differences' mean).
 Exit status 1 when a part differs. The process runs on one core (as the tests do).
 """
 
@@ -30,22 +32,28 @@ from experiments import _cli
 GAPS_M = (1.2e-3, 1.9e-3, 2.6e-3)
 RAIL_SEEDS = tuple(range(1000, 1004))
 ENSEMBLE_FIRST_SEED = 20_000
-PARTS = ("window_rms", "window_diagnostics", "whole_run", "wear", "lyapunov", "gradients", "ensemble")
+PARTS = ("window_rms", "window_diagnostics", "whole_run", "wear", "lyapunov", "gradients", "ensemble",
+         "lyapunov_ensemble", "gradients_ensemble")
+DEFAULT_PARTS = PARTS[:7]
+PER_RAIL = {"ensemble": (("values_g", 1),), "lyapunov_ensemble": (("exponents_1_s", 0),),  # (field, rail axis)
+            "gradients_ensemble": (("nilss_per_rail", 0), ("truncated_per_rail", 0))}
 
 
 def parse(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     mode = p.add_mutually_exclusive_group(required=True)
     mode.add_argument("--record", type=Path, metavar="PATH", help="write the numbers to PATH (JSON)")
-    mode.add_argument("--check", type=Path, metavar="PATH", help="compare the numbers with those in PATH")
+    mode.add_argument("--check", type=Path, nargs="+", metavar="PATH", help="compare the numbers with those in PATH(s)")
     p.add_argument("--rails", type=int, default=512, help="rails of the ensemble part (default %(default)s)")
-    p.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS), help="parts to compute (default all)")
+    p.add_argument("--parts", nargs="+", choices=PARTS, default=None,
+                   help=f"parts to compute (default: {' '.join(DEFAULT_PARTS)}; with --check, every part of the files)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     a = p.parse_args(argv)
     if a.rails < 2:
         p.error(f"--rails {a.rails}: expected at least 2 (a standard error)")
-    if a.check is not None and not a.check.is_file():
-        p.error(f"--check {a.check}: no such file")
+    for path in a.check or ():
+        if not path.is_file():
+            p.error(f"--check {path}: no such file")
     return a
 
 
@@ -72,19 +80,20 @@ def _window_diagnostics(case):
     n = solve.bucket_steps(scheme.max_steps(window.duration_s))
     run = eqx.filter_jit(lambda c, tr: jax.vmap(lambda t: montecarlo.window_diagnostics(c, window, t, scheme, n))(tr))
     stats, codes = run(case, montecarlo.window_tracks(case, window, RAIL_SEEDS))
-    stats = np.asarray(stats)
-    return dict(codes=np.asarray(codes).tolist(), **{k: stats[:, i].tolist() for i, k in enumerate(DIAGNOSTICS)})
+    return dict(codes=np.asarray(codes).tolist(), **{k: np.asarray(getattr(stats, k)).tolist() for k in DIAGNOSTICS})
 
 
 def _whole_run(case):
     import numpy as np
 
     import jaxsled
-    from jaxsled import analysis
+    from jaxsled import analysis, dynamics
 
     sol = jaxsled.simulate(case)
     summary, _ = analysis.summarise(sol, case)
-    end = {f"end_{k}": float(v) for k, v in zip(STATE, np.asarray(sol.ys)[-1])}
+    last = dynamics.at(sol.ys, -1)
+    end = {f"end_{k}": float(getattr(last.body, k)) for k in STATE[:6]}
+    end["end_ay2_integral_m2_s3"] = float(last.ay2_integral_m2_s3)
     return dict(num_steps=int(sol.num_steps), **_numbers(summary), **end,
                 ts_end_s=float(np.asarray(sol.ts)[-1]))
 
@@ -130,6 +139,31 @@ def _gradients(case):
                 truncated_grad=trunc.grad, truncated_rms_g=trunc.objective_g)
 
 
+def _lyapunov_ensemble(case, rails):
+    import numpy as np
+
+    from jaxsled import lyapunov
+
+    seeds = np.arange(ENSEMBLE_FIRST_SEED, ENSEMBLE_FIRST_SEED + rails)
+    ex = lyapunov.lyapunov_exponents(case, _short_window(), seeds, n_vectors=4)
+    m, se = ex.mean_and_se()
+    return dict(first_seed=ENSEMBLE_FIRST_SEED, rails=rails, exponents_1_s=ex.exponents, mean_1_s=m, se_1_s=se)
+
+
+def _gradients_ensemble(case, rails):
+    import numpy as np
+
+    from jaxsled import design
+
+    seeds = np.arange(ENSEMBLE_FIRST_SEED, ENSEMBLE_FIRST_SEED + rails)
+    space = design.Space.build(("gap_m",))
+    u = space.start(case, gap_m=1.9e-3)
+    nilss = design.shadowing_gradient(case, space, u, seeds, n_unstable=2, window=_short_window())
+    trunc = design.truncated_gradient(case, space, u, seeds, horizon_s=0.002, window=_short_window())
+    return dict(first_seed=ENSEMBLE_FIRST_SEED, rails=rails, nilss_per_rail=nilss.per_rail, nilss_grad=nilss.grad,
+                nilss_se=nilss.se, truncated_per_rail=trunc.per_rail, truncated_grad=trunc.grad, truncated_se=trunc.se)
+
+
 def _ensemble(case, rails):
     import numpy as np
 
@@ -153,7 +187,9 @@ def compute(parts, rails=512, log=print):
 
     case = jaxsled.load_case("dang2022")
     jobs = dict(window_rms=_window_rms, window_diagnostics=_window_diagnostics, whole_run=_whole_run, wear=_wear,
-                lyapunov=_lyapunov, gradients=_gradients, ensemble=lambda c: _ensemble(c, rails))
+                lyapunov=_lyapunov, gradients=_gradients, ensemble=lambda c: _ensemble(c, rails),
+                lyapunov_ensemble=lambda c: _lyapunov_ensemble(c, rails),
+                gradients_ensemble=lambda c: _gradients_ensemble(c, rails))
     out = {}
     for name in parts:
         log(f"[check_unchanged] {name}")
@@ -171,39 +207,57 @@ def provenance():
     return records.provenance(case_name="dang2022", diffrax=diffrax.__version__, equinox=equinox.__version__)
 
 
-def ensemble_shift(before, after):
-    """Per gap: the paired mean difference after - before [g] over the rails and its SE."""
+def paired_shift(before, after, axis):
+    """Per statistic: the mean difference after - before over the rails (on `axis`) and its SE."""
     import numpy as np
 
     from jaxsled.stats import mean_and_se
 
-    d = np.asarray(after["values_g"], dtype=float) - np.asarray(before["values_g"], dtype=float)
-    return mean_and_se(d, axis=1)
+    d = np.asarray(after, dtype=float) - np.asarray(before, dtype=float)
+    m, se = mean_and_se(d, axis=axis)
+    return np.ravel(m), np.ravel(se)
+
+
+COVERED_BY = {"lyapunov": "lyapunov_ensemble", "gradients": "gradients_ensemble"}  # the same numbers on --rails
+
+
+def _ensemble_lines(part, before, after):
+    """(lines, ok) of an ensemble part that is not bitwise: each statistic's paired shift within 1 paired SE."""
+    import numpy as np
+
+    if before["rails"] != after["rails"]:
+        return [f"  {before['rails']} rails recorded, {after['rails']} computed: not comparable"], False
+    lines, ok = [], True
+    for key, axis in PER_RAIL[part]:
+        shift, se = paired_shift(before[key], after[key], axis)
+        within = bool(np.all(np.abs(shift) <= se))
+        ok &= within
+        lines.append(f"  {key}: paired shift (after - before) " + ", ".join(f"{m:+.3g} +- {e:.3g}" for m, e in
+                                                                          zip(shift, se))
+                     + (": within 1 paired SE" if within else ": BEYOND 1 paired SE"))
+    return lines, ok
 
 
 def check(before, after):
-    """(report lines, whether every part agrees): bitwise per part, or for the ensemble within 1 paired SE."""
-    import numpy as np
-
+    """(report lines, whether every part agrees): bitwise per part, or for an ensemble part each
+    statistic's paired mean difference within 1 paired SE; a small part that is not bitwise passes
+    where its ensemble counterpart (COVERED_BY) was computed and passes."""
     from jaxsled import records
 
-    lines, ok = [], True
+    lines, verdicts = [], {}
     for part in after:
         diff = records.bitwise_differences(before.get(part), after[part], part)
-        if not diff:
-            lines.append(f"{part}: bitwise equal")
-            continue
-        if part == "ensemble" and before[part]["rails"] == after[part]["rails"]:
-            shift, se = ensemble_shift(before[part], after[part])
-            within = bool(np.all(np.abs(shift) <= se))
-            lines.append(f"{part}: not bitwise ({len(diff)} fields); paired shift per gap "
-                         + ", ".join(f"{m:+.4g} +- {e:.3g} g" for m, e in zip(shift, se))
-                         + (": within 1 paired SE" if within else ": BEYOND 1 paired SE"))
-            ok &= within
-            continue
-        ok = False
-        lines += [f"{part}: DIFFERS"] + [f"  {d}" for d in diff]
-    return lines, ok
+        verdicts[part] = not diff
+        lines.append(f"{part}: " + ("bitwise equal" if not diff else "not bitwise"))
+        lines += [f"  {d}" for d in diff]
+        if diff and part in PER_RAIL:
+            more, verdicts[part] = _ensemble_lines(part, before[part], after[part])
+            lines += more
+    for part, cover in COVERED_BY.items():
+        if part in verdicts and not verdicts[part] and verdicts.get(cover):
+            verdicts[part] = True
+            lines.append(f"{part}: not bitwise; its statistics on the rails of {cover} agree")
+    return lines, all(verdicts.values())
 
 
 def main(argv=None):
@@ -212,13 +266,17 @@ def main(argv=None):
     from jaxsled import records
 
     log = _cli.log_fn(a)
-    got = records.jsonable(compute(a.parts, a.rails, log))
+    before = {}
+    for path in a.check or ():
+        before.update(records.read_json(path, "recorded numbers")["parts"])
+    parts = a.parts or (DEFAULT_PARTS if a.record is not None else [k for k in PARTS if k in before])
+    got = records.jsonable(compute(parts, a.rails, log))
     if a.record is not None:
         a.record.parent.mkdir(parents=True, exist_ok=True)
         records.write_json(a.record, dict(parts=got), provenance())
         log(f"[check_unchanged] wrote {a.record}")
         return 0
-    lines, ok = check(records.read_json(a.check, "recorded numbers")["parts"], got)
+    lines, ok = check(before, got)
     print("\n".join(lines))
     return 0 if ok else 1
 

@@ -119,7 +119,7 @@ def main(argv=None):
 
     import jaxsled
     from jaxsled import analysis, plots, records, wear, workflow
-    from jaxsled.dynamics import TH
+    from jaxsled import dynamics
     from jaxsled.friction import PVFriction
 
     wall0 = time.perf_counter()
@@ -134,8 +134,8 @@ def main(argv=None):
     s1, o1 = analysis.summarise(res.pass1, res.case1)
     s2, o2 = analysis.summarise(res.pass2, res.case2)
     wr, inp = res.wear, res.inputs
-    ts1, ys1 = np.asarray(res.pass1.ts), np.asarray(res.pass1.ys)
-    ts2, ys2 = np.asarray(res.pass2.ts), np.asarray(res.pass2.ys)
+    ts1, ys1 = np.asarray(res.pass1.ts), dynamics.numpy(res.pass1.ys)
+    ts2, ys2 = np.asarray(res.pass2.ts), dynamics.numpy(res.pass2.ys)
 
     log(f"[friction_wear] Mach-5 windows, {n_tracks} seeds, without and with wear")
     m5 = workflow.mach5_wear_ratios(res, np.arange(1000, 1000 + n_tracks))
@@ -179,8 +179,8 @@ def main(argv=None):
         "fig17_wear_rate_vs_velocity.png": plots.fig17(wr.speeds_m_s, rates),
         "fig18_19_wear_vs_displacement.png": plots.fig18_19(wr.s_grid_m, wr.rate_of_s_m_per_m, wr.height_m),
         "fig20_worn_gap.png": plots.fig20(wr.s_grid_m, rail, wr.height_m, float(case.slippers.gap_m[0])),
-        "fig22_pitch.png": plots.fig22([(ts1, ys1[:, TH], "without friction and wear"),
-                                        (ts2, ys2[:, TH], "with friction and wear")]),
+        "fig22_pitch.png": plots.fig22([(ts1, ys1.body.theta_rad, "without friction and wear"),
+                                        (ts2, ys2.body.theta_rad, "with friction and wear")]),
         "fig23_ay_without.png": plots.fig23(ts1, ay1),
         "fig23_ay_with.png": plots.fig23(ts2, ay2),
         "fig24_rms_vs_velocity.png": plots.fig24(*(np.array(by_speed[k]) for k in ("speeds_m_s", "pass1_g")),

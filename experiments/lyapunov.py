@@ -48,7 +48,6 @@ def main(argv=None):
 
     import jaxsled
     from jaxsled import lyapunov, montecarlo, plots, records
-    from jaxsled.dynamics import VX
 
     t0 = time.perf_counter()
     case = jaxsled.load_case(a.case_folder)
@@ -56,7 +55,7 @@ def main(argv=None):
     seeds = np.arange(a.seed, a.seed + a.tracks)
     log = _cli.log_fn(a)
     run = jaxsled.simulate(case)  # the long window ends with the run (its top speeds)
-    long_window = montecarlo.Window.ending(run.ts, run.ys[:, VX], a.long_s, window.settle_s)
+    long_window = montecarlo.Window.ending(run.ts, run.ys.body.vx_m_s, a.long_s, window.settle_s)
     diag = lyapunov.diagnostics(case, np.asarray(a.gaps_mm) * 1e-3, seeds, window, long_window,
                                 a.segment_ms * 1e-3, progress=log)
     out = lyapunov.summary(diag)

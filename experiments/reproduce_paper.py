@@ -70,12 +70,13 @@ def main(argv=None):
     log(f"[reproduce_paper] {int(sol.num_steps)} steps of {sol.scheme} in {sim_s:.1f} s (with compile)")
     summary, out = analysis.summarise(sol, case)
     summary_run = dict(summary)  # before the job's own keys are added; the ensemble reuses it for this rail
-    ts, ys = np.asarray(sol.ts), np.asarray(sol.ys)
+    ts, ys = np.asarray(sol.ts), dynamics.numpy(sol.ys)
     v_centres = np.arange(100.0, 1800.0, 100.0)
     rms_g = analysis.rms_by_speed(ts, ys, v_centres, 25.0)
     w = analysis.step_weights(ts)
     contact = np.abs(out["normal_front_N"]) > analysis.CONTACT_THRESHOLD_N
-    rms_p = np.array([analysis.rms_nonzero(out["pressure_front_MPa"], w, contact & (np.abs(ys[:, dynamics.VX] - vc) <= 25.0))
+    vx = ys.body.vx_m_s
+    rms_p = np.array([analysis.rms_nonzero(out["pressure_front_MPa"], w, contact & (np.abs(vx - vc) <= 25.0))
                       for vc in v_centres])
     summary.update(wall_s=time.perf_counter() - wall0, simulate_wall_s=sim_s, t_end_s=t1, quick=a.quick,
                    seed=a.seed, scheme=sol.scheme,
@@ -131,7 +132,7 @@ def main(argv=None):
     figs = {
         "fig14_inputs.png": plots.fig14(ts, ys, out["normal_front_N"], v_centres, rms_p),
         "fig21_displacement_velocity.png": plots.fig21(ts, ys, paper),
-        "fig22_pitch.png": plots.fig22([(ts, ys[:, dynamics.TH], "jaxsled")]),
+        "fig22_pitch.png": plots.fig22([(ts, ys.body.theta_rad, "jaxsled")]),
         "fig23_ay_front.png": plots.fig23(ts, out["ay_front_m_s2"]),
         "fig24_rms_vs_velocity.png": plots.fig24(v_centres, rms_g, label=f"track seed {seed_label}", band=band,
                                                  runs=() if series is None else _test_curve(series)),

@@ -1,7 +1,7 @@
 """Statistics of a run: RMS by velocity window, contact statistics, spectrogram input, paper comparison.
 
 Every statistic uses every integration step (time-weighted by the step length), or the
-integrated state I_ay2, never a coarse output grid, so nothing aliases.
+state's accumulator `ay2_integral_m2_s3`, never a coarse output grid, so nothing aliases.
 """
 
 from __future__ import annotations
@@ -12,7 +12,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import dynamics
-from .dynamics import AY2, TH, VX, X
 from .loads import G_M_S2
 
 CONTACT_THRESHOLD_N = 1.0  # |F_n| above this counts as contact ("non-zero" in the paper's statistics)
@@ -33,7 +32,8 @@ def step_outputs(solution, case, chunk=200_000):
     for a in range(0, n, chunk):  # fixed-size chunks: one compile, bounded memory
         b = min(a + chunk, n)
         tpad = jnp.pad(ts[a:b], (0, chunk - (b - a)), mode="edge")
-        ypad = jnp.pad(ys[a:b], ((0, chunk - (b - a)), (0, 0)), mode="edge")
+        ypad = jax.tree.map(lambda y: jnp.pad(y[a:b], [(0, chunk - (b - a))] + [(0, 0)] * (y.ndim - 1), mode="edge"),
+                            ys)
         parts.append({k: np.asarray(v)[: b - a] for k, v in _outputs_batch(tpad, ypad, case).items()})
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
@@ -49,8 +49,9 @@ def step_weights(ts):
 
 
 def window_rms_from_integral(ts, ys, t_a, t_b):
-    """RMS front-slipper a_y [m/s^2] over [t_a, t_b] from the integrated state I_ay2 (exact for the solver)."""
-    ts, i2 = np.asarray(ts), np.asarray(ys)[:, AY2]
+    """RMS front-slipper a_y [m/s^2] over [t_a, t_b] from the saved states' accumulator I (exact for the
+    solver): sqrt((I(t_b) - I(t_a)) / (t_b - t_a)), I interpolated linearly between the saved times."""
+    ts, i2 = np.asarray(ts), np.asarray(ys.ay2_integral_m2_s3)
     ia, ib = np.interp([t_a, t_b], ts, i2)
     return float(np.sqrt(max(ib - ia, 0.0) / (t_b - t_a)))
 
@@ -64,11 +65,12 @@ def speed_window_times(ts, vx, v_lo, v_hi):
 
 
 def rms_by_speed(ts, ys, v_centres, half_width_m_s):
-    """RMS front-slipper a_y [g] in windows v_c +- half_width [m/s] (Fig. 24); NaN where never reached."""
-    ts, ys = np.asarray(ts), np.asarray(ys)
+    """RMS front-slipper a_y [g] in windows v_c +- half_width [m/s] (Fig. 24) of saved states ys (a
+    SledState over the times ts); NaN where never reached."""
+    ts, ys = np.asarray(ts), dynamics.numpy(ys)
     out = []
     for vc in np.atleast_1d(v_centres):
-        w = speed_window_times(ts, ys[:, VX], vc - half_width_m_s, vc + half_width_m_s)
+        w = speed_window_times(ts, ys.body.vx_m_s, vc - half_width_m_s, vc + half_width_m_s)
         out.append(np.nan if w is None or w[1] <= w[0] else window_rms_from_integral(ts, ys, *w) / G_M_S2)
     return np.array(out)
 
@@ -97,10 +99,10 @@ def line_at(v, r, at):
 
 def summarise(solution, case, speed_half_width_m_s=25.0):
     """The paper's Table-2 and Section V quantities for a whole-run Solution, SI and named units."""
-    ts, ys = np.asarray(solution.ts), np.asarray(solution.ys)
+    ts, ys = np.asarray(solution.ts), dynamics.numpy(solution.ys)
     out = step_outputs(solution, case)
     w = step_weights(ts)
-    vx = ys[:, VX]
+    vx = ys.body.vx_m_s
     i_vmax = int(np.argmax(vx))
     fn = out["normal_front_N"]
     a = case.loads.sound_speed_m_s
@@ -114,7 +116,7 @@ def summarise(solution, case, speed_half_width_m_s=25.0):
     rms1700_fit = line_at(fit_v, fit_r, 1700.0)
     return dict(
         total_time_s=float(ts[i_vmax]),
-        max_displacement_m=float(np.max(ys[:, X])),
+        max_displacement_m=float(np.max(ys.body.x_m)),
         max_velocity_m_s=float(vx[i_vmax]),
         max_abs_normal_force_front_N=float(np.max(np.abs(fn))),
         rms_nonzero_pressure_mach5_MPa=rms_nonzero(out["pressure_front_MPa"], w, mach5 & contact),
@@ -125,7 +127,7 @@ def summarise(solution, case, speed_half_width_m_s=25.0):
         rms_ay_front_g_at_1700=float(rms1700),
         rms_ay_front_g_at_1700_linear_fit=rms1700_fit,
         max_abs_ay_front_g=float(np.max(np.abs(out["ay_front_m_s2"])) / G_M_S2),
-        max_abs_pitch_deg=float(np.degrees(np.max(np.abs(ys[:, TH])))),
+        max_abs_pitch_deg=float(np.degrees(np.max(np.abs(ys.body.theta_rad)))),
         steps=int(ts.size - 1),
     ), out
 
@@ -185,8 +187,10 @@ def ensemble_markdown(stats, seeds, targets=PAPER_TARGETS):
 
 
 def rms_from_saved(ts, ys):
-    """Traceable RMS front a_y [m/s^2] between the first and last saved times, from I_ay2 (for AD)."""
-    return jnp.sqrt((ys[-1, AY2] - ys[0, AY2]) / (ts[-1] - ts[0]))
+    """Traceable RMS front a_y [m/s^2] between the first and last saved times of the states ys, from
+    their accumulator (for AD): sqrt((I[-1] - I[0]) / (t[-1] - t[0]))."""
+    i2 = ys.ay2_integral_m2_s3
+    return jnp.sqrt((i2[-1] - i2[0]) / (ts[-1] - ts[0]))
 
 
 def pitch_amplitude_trend(ts, pitch_rad, window_s=0.5):

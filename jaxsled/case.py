@@ -90,7 +90,7 @@ class SlipperMount(eqx.Module):
     Each slipper is a mass mass_kg [kg] on a spring-damper mount (stiffness_N_per_m [N/m],
     damping_N_s_per_m [N s/m]) to its body point, moving vertically only; the rail contact acts on
     the slipper and the mount force on the body. The state then carries each slipper's deflection
-    above its body point [m] and its rate [m/s] (`dynamics.state_size`). The body keeps the case's
+    above its body point [m] and its rate [m/s] (`dynamics.Shoes`). The body keeps the case's
     mass less the slippers'. accelerometer: "slipper" (on the slipper mass, default) or "body" (on
     the body at the front slipper's point). Values are shared by all slippers and traceable.
     """

@@ -252,10 +252,10 @@ def _window_rms_truncated(case, window, track, scheme, horizon_s):
         ta = t0 + window.settle_s + k * h
         y = jax.lax.stop_gradient(y)
         _, ye, r, _ = solve.solve(c, y, ta, ta + h, scheme, end, steps)
-        ye = ye[-1]
-        return (ye, jnp.maximum(code, r._value)), ye[dynamics.AY2] - y[dynamics.AY2]
+        ye = dynamics.at(ye, -1)
+        return (ye, jnp.maximum(code, r._value)), ye.ay2_integral_m2_s3 - y.ay2_integral_m2_s3
 
-    (_, code), di = jax.lax.scan(segment, (ys[-1], r0._value), jnp.arange(n_seg))
+    (_, code), di = jax.lax.scan(segment, (dynamics.at(ys, -1), r0._value), jnp.arange(n_seg))
     return jnp.sqrt(jnp.sum(di) / scored), code
 
 

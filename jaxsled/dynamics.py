@@ -1,49 +1,131 @@
 """The vector field of the planar rigid sled: state -> derivative, and the outputs an accelerometer sees.
 
 The paper writes index-3 DAEs with Lagrange multipliers (Eqs. 1-6) for slippers fixed to the body;
-with minimal coordinates the same motion has no constraints, so the state is the ODE state
+with minimal coordinates the same motion has no constraints, so the state is the ODE state, a
+pytree (`SledState`):
 
-    y = [x, vx, y_c, vy, theta, omega, I_ay2]
+    body = Body(x_m, vx_m_s, y_m, vy_m_s, theta_rad, omega_rad_s)
+    ay2_integral_m2_s3
+    shoes = Shoes(deflection_m, rate_m_s) or None
 
-x: track position of the centre of mass [m]; y_c: its height above the nominal rail top [m]
-(y_c = 0 puts the slippers' lower faces on a flat rail at theta = 0); theta: pitch [rad,
-positive nose-up]; I_ay2: the integral of the squared front-slipper vertical acceleration
-[m^2/s^3], so that any window's RMS is exact for the integrator, not sampled from an output grid.
+x_m: track position of the centre of mass [m]; y_m: its height above the nominal rail top [m]
+(y_m = 0 puts the slippers' lower faces on a flat rail at theta = 0); theta_rad: pitch [rad,
+positive nose-up]; vx_m_s, vy_m_s, omega_rad_s their rates; ay2_integral_m2_s3: the integral of
+the squared front-slipper vertical acceleration [m^2/s^3], so that any window's RMS is exact for
+the integrator, not sampled from an output grid: RMS = sqrt((I(t_b) - I(t_a)) / (t_b - t_a)).
 
-With compliant slippers (`Case.mount`, a model option) the state goes on with each slipper's
-deflection above its body point d_j [m], then their rates dv_j [m/s]: 7 + 2 n slots
-(`state_size`, `slots`). Without it the state and every operation are those of the rigid model.
+With compliant slippers (`Case.mount`, a model option) `shoes` holds each slipper's deflection
+above its body point d_j [m] and its rate dv_j [m/s] (arrays of one value per slipper); without it
+`shoes` is None and the state and every operation are those of the rigid model. A solve returns
+the same tree with a leading axis of saved times on every leaf. The motion (body and shoes, every
+leaf but the accumulator) is what tangent methods flatten (`motion`, `jax.flatten_util.ravel_pytree`);
+`positions` and `velocities` pair each coordinate with its rate for the symplectic scheme.
 """
 
 from __future__ import annotations
 
+import equinox as eqx
+import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .contact import two_sided_force
 from .friction import friction_force
 
-X, VX, Y, VY, TH, OM, AY2 = range(7)
-STATE_SIZE = 7  # the rigid model's state; `state_size(case)` in general
-POSITION_SLOTS = (X, Y, TH)
-VELOCITY_SLOTS = (VX, VY, OM)
+
+class Body(eqx.Module):
+    """The sled's planar rigid-body coordinates and their rates (SI): x_m, y_m [m], theta_rad [rad],
+    vx_m_s, vy_m_s [m/s], omega_rad_s [rad/s] (each a scalar, or an array over saved times)."""
+
+    x_m: jax.Array
+    vx_m_s: jax.Array
+    y_m: jax.Array
+    vy_m_s: jax.Array
+    theta_rad: jax.Array
+    omega_rad_s: jax.Array
 
 
-def state_size(case):
-    """Number of state slots: 7, plus 2 per slipper with compliant slippers."""
-    return STATE_SIZE + (2 * case.slippers.count if case.mount is not None else 0)
+class Shoes(eqx.Module):
+    """Compliant slippers: each shoe's deflection above its body point [m] and its rate [m/s] (n,)."""
+
+    deflection_m: jax.Array
+    rate_m_s: jax.Array
 
 
-def slots(size):
-    """(position slots, velocity slots) of a state of `size` slots (the layout above)."""
-    n = (size - STATE_SIZE) // 2
-    return (POSITION_SLOTS + tuple(range(STATE_SIZE, STATE_SIZE + n)),
-            VELOCITY_SLOTS + tuple(range(STATE_SIZE + n, STATE_SIZE + 2 * n)))
+class SledState(eqx.Module):
+    """The ODE state: the body, the integral of the squared front-slipper vertical acceleration
+    [m^2/s^3] and the shoes (None for rigid slippers). Its derivative is a SledState too (of rates).
+    Flattened (`ravel_pytree`) its leaves lie as the flat state of earlier releases did: x, vx, y, vy,
+    theta, omega, the accumulator, then the shoes' deflections and rates."""
+
+    body: Body
+    ay2_integral_m2_s3: jax.Array
+    shoes: Shoes | None = None
+
+    def positions(self):
+        """The coordinates (x, y, theta, and the shoes' deflections), paired with `velocities`."""
+        shoes = () if self.shoes is None else (self.shoes.deflection_m,)
+        return (self.body.x_m, self.body.y_m, self.body.theta_rad, *shoes)
+
+    def velocities(self):
+        """The rates of `positions`, in the same order (of a derivative: the accelerations)."""
+        shoes = () if self.shoes is None else (self.shoes.rate_m_s,)
+        return (self.body.vx_m_s, self.body.vy_m_s, self.body.omega_rad_s, *shoes)
+
+    def with_positions(self, q):
+        """The state with the coordinates of `positions` replaced by q (same order)."""
+        body = eqx.tree_at(lambda b: (b.x_m, b.y_m, b.theta_rad), self.body, tuple(q[:3]))
+        shoes = None if self.shoes is None else eqx.tree_at(lambda s: s.deflection_m, self.shoes, q[3])
+        return SledState(body, self.ay2_integral_m2_s3, shoes)
+
+
+def make_state(x_m=0.0, vx_m_s=0.0, y_m=0.0, vy_m_s=0.0, theta_rad=0.0, omega_rad_s=0.0, shoes=None,
+               ay2_integral_m2_s3=0.0):
+    """A SledState of the values given by name (SI), each a float64 array; shoes: None (rigid slippers)
+    or (deflection_m, rate_m_s), one value per slipper each."""
+    f = lambda v: jnp.asarray(v, dtype=jnp.float64)  # noqa: E731
+    sh = None if shoes is None else Shoes(f(shoes[0]), f(shoes[1]))
+    body = Body(f(x_m), f(vx_m_s), f(y_m), f(vy_m_s), f(theta_rad), f(omega_rad_s))
+    return SledState(body, f(ay2_integral_m2_s3), sh)
+
+
+def motion(state):
+    """The state's dynamic part (body, shoes): every leaf but the RMS accumulator, which has no dynamics."""
+    return state.body, state.shoes
+
+
+def with_motion(state, moved, ay2_integral_m2_s3=None):
+    """A state of the motion `moved` (body, shoes), with the accumulator of `state` (or the one given)."""
+    body, shoes = moved
+    acc = state.ay2_integral_m2_s3 if ay2_integral_m2_s3 is None else ay2_integral_m2_s3
+    return SledState(body, acc, shoes)
+
+
+def flat_indices(state, part):
+    """The indices in `ravel_pytree(state)`'s vector of the leaves that part(state) selects, in their
+    order (static NumPy integers; e.g. part = SledState.positions, or `motion`)."""
+    leaves, treedef = jax.tree.flatten(state)
+    sizes = [int(np.size(leaf)) for leaf in leaves]
+    starts = np.cumsum([0] + sizes[:-1])
+    index = jax.tree.unflatten(treedef, [np.arange(a, a + n).reshape(np.shape(leaf))
+                                         for a, n, leaf in zip(starts, sizes, leaves)])
+    return np.concatenate([np.ravel(i) for i in jax.tree.leaves(part(index))])
+
+
+def numpy(state):
+    """The state (or a solve's saved states) with every leaf as a NumPy array."""
+    return jax.tree.map(np.asarray, state)
+
+
+def at(states, index):
+    """The saved state(s) at `index` of the leading (time) axis of every leaf."""
+    return jax.tree.map(lambda a: a[index], states)
 
 
 def slipper_kinematics(state, case):
     """Track positions [m], face heights above the rail z [m], their rates [m/s] and lever arms [m] of all slippers."""
-    sl = case.slippers
-    x, vx, yc, vy, th, om = (state[i] for i in (X, VX, Y, VY, TH, OM))
+    sl, b = case.slippers, state.body
+    x, vx, yc, vy, th, om = b.x_m, b.vx_m_s, b.y_m, b.vy_m_s, b.theta_rad, b.omega_rad_s
     c, s = jnp.cos(th), jnp.sin(th)
     rx = sl.xi_m * c - sl.eta_m * s  # world-frame lever arm from the centre of mass
     ry = sl.xi_m * s + sl.eta_m * c
@@ -58,17 +140,24 @@ def slipper_kinematics(state, case):
 
 
 def evaluate(t, state, case):
-    """Derivative of the state (Newton-Euler with time-varying m, J) and a dict of outputs, SI units.
+    """Derivative of the state (Newton-Euler with time-varying m, J), a SledState of rates, and a dict
+    of outputs, SI units:
 
+        x' = vx, m vx' = T cos(theta) - D + sum F_t,   y' = vy, m vy' = T sin(theta) + L - m g + sum F_n,
+        theta' = omega, J omega' = sum (r_x F_n - r_y F_t) - M_aero,   I' = a_front^2
+
+    with F_n the two-sided contact forces (Eq. 7), F_t the friction forces (Eq. 8), (r_x, r_y) the
+    slippers' world-frame lever arms and a_front the front slipper's vertical acceleration [m/s^2].
     Compliant slippers: slipper j (mass m_s) obeys m_s (a_j + dv_j') = F_n,j - F_m,j - m_s g, with the
     mount force F_m,j = k d_j + c dv_j acting on the body in place of the contact force and a_j the
     body's vertical acceleration at the slipper's point; the body's heave mass is m - n m_s."""
     sl, loads, mt = case.slippers, case.loads, case.mount
-    vx, vy, th, om = state[VX], state[VY], state[TH], state[OM]
+    b = state.body
+    vx, vy, th, om = b.vx_m_s, b.vy_m_s, b.theta_rad, b.omega_rad_s
     xj, xj_dot, z, z_dot, rx, ry = slipper_kinematics(state, case)
     if mt is not None:
         n = sl.count
-        d, dv = state[STATE_SIZE:STATE_SIZE + n], state[STATE_SIZE + n:STATE_SIZE + 2 * n]
+        d, dv = state.shoes.deflection_m, state.shoes.rate_m_s
         z, z_dot = z + d, z_dot + dv
     gap = sl.gap_m + case.wear.height(xj)  # worn gap g0 + h(s)
     fn = two_sided_force(case.contact, z, z_dot, gap, sl.stiffness, sl.exponent, sl.damping, sl.dmax_m)
@@ -89,25 +178,25 @@ def evaluate(t, state, case):
     if case.aero_fluctuation is not None:  # off: the same operations, bit for bit, as without the option
         fl = case.aero_fluctuation
         rx_a = fl.xi_m * jnp.cos(th)
-        f_aero = fl.force_N(state[X] + rx_a, vx, case.track)
+        f_aero = fl.force_N(b.x_m + rx_a, vx, case.track)
         fy = fy + f_aero
         moment = moment + rx_a * f_aero
     ax, ay, alpha = fx / m, fy / m_heave, moment / J
     a_slip = ay + alpha * rx - om**2 * ry  # vertical acceleration of each slipper point
     if mt is None:
-        a_front = a_slip[0]
-        dstate = jnp.stack([vx, ax, vy, ay, om, alpha, a_front**2])
+        a_front, dshoes = a_slip[0], None
     else:
         a_mass = (fn - f_body) / mt.mass_kg - case.gravity_m_s2  # each slipper's vertical acceleration
         a_front = a_mass[0] if mt.accelerometer == "slipper" else a_slip[0]
-        dstate = jnp.concatenate([jnp.stack([vx, ax, vy, ay, om, alpha, a_front**2]), dv, a_mass - a_slip])
+        dshoes = Shoes(dv, a_mass - a_slip)
+    dstate = SledState(Body(vx, ax, vy, ay, om, alpha), a_front**2, dshoes)
     out = dict(ay_front_m_s2=a_front, normal_N=fn, friction_N=ft, mu=mu, pressure_MPa=pressure_MPa,
                z_m=z, gap_m=gap, track_x_m=xj, thrust_N=thrust, drag_N=drag, mass_kg=m)
     return dstate, out
 
 
 def vector_field(t, state, case):
-    """d(state)/dt, the diffrax vector field."""
+    """d(state)/dt, a SledState of rates: the diffrax vector field."""
     return evaluate(t, state, case)[0]
 
 
@@ -117,7 +206,8 @@ def outputs(t, state, case):
 
 
 def rest_state(case, x_m=0.0, vx_m_s=0.0, t_s=0.0):
-    """State at track position x_m [m] with speed vx_m_s [m/s], resting on the rail top.
+    """The SledState at track position x_m [m] with speed vx_m_s [m/s] at time t_s [s], resting on the
+    rail top, its accumulator 0.
 
     Pitch follows the least-squares line through the rail heights under the slippers; the body
     is then raised until no slipper penetrates, less the static sag of an even share of the load.
@@ -132,7 +222,7 @@ def rest_state(case, x_m=0.0, vx_m_s=0.0, t_s=0.0):
     sag = jnp.min((load / sl.stiffness) ** (1.0 / sl.exponent))
     y = jnp.max(r - sl.xi_m * theta) - sag
     if case.mount is None:
-        return jnp.array([x_m, vx_m_s, y, 0.0, theta, 0.0, 0.0])
+        return make_state(x_m, vx_m_s, y, theta_rad=theta)
     mt = case.mount
     d0 = (load - mt.mass_kg * case.gravity_m_s2) / mt.stiffness_N_per_m * jnp.ones_like(sl.xi_m)
-    return jnp.concatenate([jnp.stack([x_m, vx_m_s, y - d0[0], 0.0, theta, 0.0, 0.0]), d0, jnp.zeros_like(d0)])
+    return make_state(x_m, vx_m_s, y - d0[0], theta_rad=theta, shoes=(d0, jnp.zeros_like(d0)))

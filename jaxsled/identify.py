@@ -336,7 +336,8 @@ def _stack(windows):
 
 @eqx.filter_jit
 def _batch(case, parameters, points, seeds, configs, evaluation, scheme, n_steps, n_diag):
-    """RMS [m/s^2] (P, C, S) for every point x config (gap, window) x seed, and diagnostics (P, S_d, 6)."""
+    """RMS [m/s^2] (P, C, S) for every point x config (gap, window) x seed, and the window diagnostics
+    (a montecarlo.WindowDiagnostics of (P, S_d) arrays)."""
     gaps, windows = configs
     w5 = evaluation.window
     length = max(montecarlo.window_length_m(w5), 2 * w5.margin_m + 1.05 * w5.duration_s * float(w5.vx_m_s))
@@ -361,7 +362,8 @@ def _batch(case, parameters, points, seeds, configs, evaluation, scheme, n_steps
 
 
 def evaluate_points(case, parameters, points, evaluation, speed_wins, scheme=None, devices=None):
-    """Raw Monte-Carlo output for parameter points (P, k) in SI: rms_g (P, C, S), diag (P, S_d, 6).
+    """Raw Monte-Carlo output for parameter points (P, k) in SI: rms_g (P, C, S), diag (a
+    montecarlo.WindowDiagnostics of (P, S_d) arrays).
 
     Configs are the evaluation's gaps in the Mach-5 window, then its speed windows at the reference
     gap. The points are split over the local devices, each running the one-device program on its
@@ -379,7 +381,7 @@ def evaluate_points(case, parameters, points, evaluation, speed_wins, scheme=Non
     (rms, codes), (diag, dcodes) = sharding.per_device(
         lambda sh, x: _batch(sh[0], sh[1], x, *sh[2:], n, n), shared, jnp.asarray(pts), devices)
     rms, codes = rms[: pts.shape[0]] / G_M_S2, codes[: pts.shape[0]]
-    diag, dcodes = diag[: pts.shape[0]], dcodes[: pts.shape[0]]
+    diag, dcodes = jax.tree.map(lambda a: np.asarray(a)[: pts.shape[0]], diag), dcodes[: pts.shape[0]]
     failed = (codes != 0).any(axis=(1, 2)) | (dcodes != 0).any(axis=1) | ~np.isfinite(rms).all(axis=(1, 2))
     errors = [_failure(c, d, r, scheme) if f else None for c, d, r, f in zip(codes, dcodes, rms, failed)]
     return dict(rms_g=rms, diag=diag, failed=failed, errors=errors)
@@ -430,15 +432,16 @@ def statistics(raw, evaluation, speed_wins):
         d_large, se_large = mean_and_se(v[G - 1] - v[r])
         stats["gap_rise_small_g"] = (float(d_small), float(se_small))
         stats["gap_rise_large_g"] = (float(d_large), float(se_large))
-        dg = raw["diag"][p]
-        if dg[:, 1].sum() > 0 and dg.shape[0] > 1:
-            ratio, ratio_se = ratio_of_means(dg[:, 0], dg[:, 1])
+        dg = jax.tree.map(lambda a: a[p], raw["diag"])
+        if dg.onsets_underside.sum() > 0 and dg.onsets_underside.shape[0] > 1:
+            ratio, ratio_se = ratio_of_means(dg.onsets_top, dg.onsets_underside)
         else:
-            ratio, ratio_se = (float("inf") if dg[:, 0].sum() > 0 else float("nan")), None
+            ratio, ratio_se = (float("inf") if dg.onsets_top.sum() > 0 else float("nan")), None
         stats["contact_sign_ratio_mach5"] = (ratio, ratio_se)
-        stats["pressure_rms_mach5_MPa"] = (float(np.sqrt(dg[:, 2].sum() / max(dg[:, 3].sum(), 1.0))), None)
-        stats["max_front_force_N"] = (float(np.median(dg[:, 4])), None)
-        stats["max_pitch_deg"] = (float(np.degrees(np.median(dg[:, 5]))), None)
+        stats["pressure_rms_mach5_MPa"] = (float(np.sqrt(dg.pressure_sq_sum_MPa2.sum() / max(dg.contact_steps.sum(),
+                                                                                             1.0))), None)
+        stats["max_front_force_N"] = (float(np.median(dg.max_abs_force_N)), None)
+        stats["max_pitch_deg"] = (float(np.degrees(np.median(dg.max_abs_pitch_rad))), None)
         curves = dict(gap_mm=gaps_mm.tolist(), gap_mean_g=gm.tolist(), gap_se_g=gse.tolist(),
                       gap_min_ci_mm=list(gmin_ci), speed_m_s=sp_v.tolist(), speed_rms_g=sp_r.tolist())
         out.append(dict(stats=stats, curves=curves))
@@ -678,7 +681,7 @@ def run_speed_windows(case, evaluation):
 
     run = simulate(eqx.tree_at(lambda c: c.aero_fluctuation, case, None, is_leaf=lambda x: x is None),
                    save=solve.SaveTimes(jnp.linspace(0.0, case.t_end_s, 2001)))
-    return speed_windows(evaluation, np.asarray(run.ts), np.asarray(run.ys)[:, 1])
+    return speed_windows(evaluation, np.asarray(run.ts), np.asarray(run.ys.body.vx_m_s))
 
 
 def variant_case(case, parameters, x):

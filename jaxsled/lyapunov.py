@@ -25,8 +25,9 @@ each set has zero measure, so a step lands on it with probability zero):
 
 `lyapunov_exponents` propagates p tangent vectors (vmapped jvps, one primal) and re-orthonormalises
 them by QR every `segment_s` (Benettin et al., Meccanica 15, 1980): the running means of log|R_ii|
-over time converge to the p leading exponents [1/s]. The exponents are those of the dynamic slots
-(positions and velocities); the RMS accumulator has no dynamics and is left out.
+over time converge to the p leading exponents [1/s]. The exponents are those of the state's motion
+(`dynamics.motion`: the body's and shoes' coordinates and rates, flattened by
+`jax.flatten_util.ravel_pytree` for the QR); the RMS accumulator has no dynamics and is left out.
 """
 
 from __future__ import annotations
@@ -36,15 +37,29 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.flatten_util import ravel_pytree
 
 from . import dynamics, montecarlo, solve, stats, validate
 from .track import check_seeds
 
 
-def dynamic_slots(case):
-    """State slots that carry dynamics (positions then velocities): every slot but the RMS accumulator."""
-    pos, vel = dynamics.slots(dynamics.state_size(case))
-    return np.array(sorted(pos + vel))
+def motion_size(case):
+    """How many numbers the state's motion holds (body and shoes: 6 for the rigid sled, 6 + 2 n with
+    compliant slippers): the dimension of the tangent space the exponents live in."""
+    return ravel_pytree(dynamics.motion(dynamics.rest_state(case)))[0].size
+
+
+def motion_vector(state):
+    """The state's motion (body, shoes) as one vector (`ravel_pytree`: the body's fields in order, then
+    the shoes' deflections and rates), the accumulator left out."""
+    return ravel_pytree(dynamics.motion(state))[0]
+
+
+def state_tangent(state, v):
+    """The tangent of `state` whose motion is the vector v (`motion_vector`'s order) and whose
+    accumulator's tangent is 0."""
+    unravel = ravel_pytree(dynamics.motion(state))[1]
+    return dynamics.with_motion(state, unravel(v), jnp.zeros_like(state.ay2_integral_m2_s3))
 
 
 def flow(case, y0, t0_s, horizon_s, scheme):
@@ -55,7 +70,7 @@ def flow(case, y0, t0_s, horizon_s, scheme):
                          "step's controller would make the tangent that of a different grid)")
     _, ys, result, _ = solve.solve(case, y0, t0_s, t0_s + horizon_s, scheme, solve.SaveEnd(),
                                    scheme.max_steps(horizon_s), adjoint=diffrax.ForwardMode())
-    return ys[-1], result == diffrax.RESULTS.successful
+    return dynamics.at(ys, -1), result == diffrax.RESULTS.successful
 
 
 def _check_horizon(where, name, value_s, lo_s, hi_s, why):
@@ -79,10 +94,13 @@ def _tangent_and_differences(case, y0, t0_s, v, gap_m, dgap_m, horizon_s, eps, s
     def f(y, g):
         return flow(montecarlo.apply_design(case, {"gap_m": g}), y, t0_s, horizon_s, scheme)
 
+    def moved(e):
+        return motion_vector(f(jax.tree.map(lambda a, b: a + e * b, y0, v), gap_m + e * dgap_m)[0])
+
     y1, dy, ok = jax.jvp(f, (y0, gap_m), (v, dgap_m), has_aux=True)
-    plus = jax.vmap(lambda e: f(y0 + e * v, gap_m + e * dgap_m)[0])(eps)
-    minus = jax.vmap(lambda e: f(y0 - e * v, gap_m - e * dgap_m)[0])(eps)
-    return y1, ok, dy, (plus - minus) / (2.0 * eps[:, None]), _contact_events(case, y0, t0_s, horizon_s, scheme)
+    plus, minus = jax.vmap(moved)(eps), jax.vmap(moved)(-eps)
+    return y1, ok, motion_vector(dy), (plus - minus) / (2.0 * eps[:, None]), _contact_events(case, y0, t0_s,
+                                                                                           horizon_s, scheme)
 
 
 def tangent_check(case, y0, t0_s, direction, gap_direction_m=0.0, horizon_s=5e-4, eps=(1e-1, 1e-2, 1e-3),
@@ -90,37 +108,39 @@ def tangent_check(case, y0, t0_s, direction, gap_direction_m=0.0, horizon_s=5e-4
     """The tangent map of the flow against central differences of the flow, along one direction of the
     start state and the slippers' gap.
 
-    direction: a state perturbation (same shape as y0, SI units of each slot; scale it to a physical
-    size, e.g. 1 um in heave, 1 mm/s in heave rate); gap_direction_m: a gap perturbation [m] of every
-    slipper (e.g. 1e-6); eps: the fractions of both for the differences. Returns a dict: jvp (the
-    tangent dy(T)), fd (one row per eps), rel_error (|fd - jvp| / |jvp| over the dynamic slots, each
-    slot in units of the direction's size in it), onsets and separations (contact events in the
-    horizon, every slipper and face)."""
+    direction: a state perturbation (a SledState like y0, SI units of each field; scale it to a
+    physical size, e.g. 1 um in heave, 1 mm/s in heave rate); gap_direction_m: a gap perturbation [m]
+    of every slipper (e.g. 1e-6); eps: the fractions of both for the differences. Returns a dict: jvp
+    (the motion's tangent dy(T), a `motion_vector`), fd (one row per eps), rel_error (|fd - jvp| / |jvp|
+    over the motion, each component in units of the direction's size in it), onsets and separations
+    (contact events in the horizon, every slipper and face), y1 (the state at T)."""
     where = "tangent_check"
     horizon_s = _check_horizon(where, "horizon_s", horizon_s, 1e-5, 5e-3, "below one Lyapunov time, ~2 ms")
     eps = np.asarray(eps, dtype=np.float64)
     if eps.ndim != 1 or eps.size < 1 or not np.all((eps > 0) & (eps <= 1)):
         raise ValueError(f"{where}: eps = {eps}; expected fractions in (0, 1] of the direction")
-    v = np.asarray(direction, dtype=np.float64)
-    if v.shape != np.shape(y0) or not np.all(np.isfinite(v)) or not np.any(v):
-        raise ValueError(f"{where}: direction of shape {v.shape}; expected a finite, non-zero state of shape "
-                         f"{np.shape(y0)}")
+    if jax.tree.structure(direction) != jax.tree.structure(y0) or any(
+            np.shape(a) != np.shape(b) for a, b in zip(jax.tree.leaves(direction), jax.tree.leaves(y0))):
+        raise ValueError(f"{where}: direction {jax.tree.structure(direction)}; expected a SledState like y0 "
+                         f"({jax.tree.structure(y0)}, the same shapes)")
+    v = np.asarray(motion_vector(direction))
+    if not np.all(np.isfinite(v)) or not np.any(v):
+        raise ValueError(f"{where}: direction {v}; expected a finite, non-zero motion")
     dg = float(gap_direction_m)
     if not (np.isfinite(dg) and abs(dg) <= 1e-4):
         raise ValueError(f"{where}: gap_direction_m = {dg} m; expected a finite gap perturbation of at most 0.1 mm")
     scheme = solve.default_scheme(case) if scheme is None else scheme
     gap = case.slippers.gap_m
     y1, ok, dy, fd, (onsets, separations) = _tangent_and_differences(
-        case, jnp.asarray(y0), jnp.asarray(t0_s, dtype=jnp.float64), jnp.asarray(v), gap, jnp.full_like(gap, dg),
+        case, y0, jnp.asarray(t0_s, dtype=jnp.float64), direction, gap, jnp.full_like(gap, dg),
         horizon_s, jnp.asarray(eps), scheme)
     if not bool(ok):
         raise solve.SimulationError(f"{where}: the solve over {horizon_s} s failed")
-    keep = dynamic_slots(case)
-    size = np.abs(v[keep])
+    size = np.abs(v)
     scale = np.where(size > 0, size, np.max(size))
-    dyn, fdn = np.asarray(dy)[keep] / scale, np.asarray(fd)[:, keep] / scale
+    dyn, fdn = np.asarray(dy) / scale, np.asarray(fd) / scale
     err = np.linalg.norm(fdn - dyn, axis=1) / np.linalg.norm(dyn)
-    return dict(jvp=np.asarray(dy), fd=np.asarray(fd), rel_error=err, eps=eps, y1=np.asarray(y1),
+    return dict(jvp=np.asarray(dy), fd=np.asarray(fd), rel_error=err, eps=eps, y1=dynamics.numpy(y1),
                 onsets=int(onsets), separations=int(separations))
 
 
@@ -147,17 +167,20 @@ def benettin(step, y0, q0, n_segments, segment_s):
 def _window_exponents(case, window, track, scheme, n_vectors, segment_s, key):
     c, y0, t0 = montecarlo.window_start(case, window, track)
     y, ok0 = flow(c, y0, t0, window.settle_s, scheme)
-    keep = jnp.asarray(dynamic_slots(c))
-    n = keep.size
+    n = motion_vector(y).size
     q0 = jnp.linalg.qr(jax.random.normal(key, (n, n_vectors), dtype=jnp.float64))[0]
     n_seg = int(round((window.duration_s - window.settle_s) / segment_s))
 
     def step(state, q):
         y, t = state
-        full = jnp.zeros((y.shape[0], n_vectors), dtype=q.dtype).at[keep].set(q)
-        y1, w, ok = jax.vmap(lambda col: jax.jvp(lambda yy: flow(c, yy, t, segment_s, scheme), (y,), (col,),
-                                                 has_aux=True), in_axes=1, out_axes=(None, 1, None))(full)
-        return (y1, t + segment_s), w[keep], ok
+
+        def column(v):
+            y1, dy, ok = jax.jvp(lambda yy: flow(c, yy, t, segment_s, scheme), (y,), (state_tangent(y, v),),
+                                 has_aux=True)
+            return y1, motion_vector(dy), ok
+
+        y1, w, ok = jax.vmap(column, in_axes=1, out_axes=(None, 1, None))(q)
+        return (y1, t + segment_s), w, ok
 
     exps, running, ok = benettin(step, (y, t0 + window.settle_s), q0, n_seg, segment_s)
     return exps, running, ok & ok0
@@ -195,8 +218,8 @@ class Exponents(eqx.Module):
 def lyapunov_exponents(case, window, seeds, n_vectors=None, segment_s=1e-3, scheme=None, tracks=None, key=0):
     """The leading Lyapunov exponents [1/s] of the window's scored part on each rail (vmapped over rails).
 
-    n_vectors: how many (default: every dynamic slot, 6 for the rigid sled, 12 with compliant
-    slippers); segment_s: the re-orthonormalisation interval (below one e-fold, ~2 ms; it must divide
+    n_vectors: how many (default: the motion's size, `motion_size`: 6 for the rigid sled, 12 with
+    three compliant slippers); segment_s: the re-orthonormalisation interval (below one e-fold, ~2 ms; it must divide
     the scored window). The tangents start from random orthonormal vectors (`key`) after the settle
     time. Returns `Exponents`."""
     where = "lyapunov_exponents"
@@ -207,10 +230,10 @@ def lyapunov_exponents(case, window, seeds, n_vectors=None, segment_s=1e-3, sche
     if abs(scored / segment_s - round(scored / segment_s)) > 1e-6:
         raise ValueError(f"{where}: segment_s = {segment_s} s does not divide the scored window ({scored:g} s); "
                          "expected a divisor")
-    n_dyn = dynamic_slots(case).size
+    n_dyn = motion_size(case)
     n_vectors = n_dyn if n_vectors is None else n_vectors
     if isinstance(n_vectors, bool) or not isinstance(n_vectors, (int, np.integer)) or not 1 <= n_vectors <= n_dyn:
-        raise ValueError(f"{where}: n_vectors = {n_vectors!r}; expected an integer in 1..{n_dyn} (the dynamic slots)")
+        raise ValueError(f"{where}: n_vectors = {n_vectors!r}; expected an integer in 1..{n_dyn} (the motion's size)")
     scheme = solve.default_scheme(case) if scheme is None else scheme
     tracks = montecarlo.window_tracks(case, window, seeds) if tracks is None else tracks
     keys = jax.random.split(jax.random.PRNGKey(key), seeds.size)

@@ -214,38 +214,52 @@ def window_rms(case, window, track, scheme, max_steps):
     t1 = t0 + window.duration_s
     save = solve.SaveTimes(jnp.stack([t0 + window.settle_s, t1]))
     _, ys, result, _ = solve.solve(c, y0, t0, t1, scheme, save, max_steps)
-    i2 = ys[:, dynamics.AY2]
-    off = ys[-1, dynamics.X] + jnp.max(c.slippers.xi_m) > track.x0_m + track.length_m
+    i2 = ys.ay2_integral_m2_s3
+    off = ys.body.x_m[-1] + jnp.max(c.slippers.xi_m) > track.x0_m + track.length_m
     code = jnp.where(off & (result._value == 0), OFF_SEGMENT, result._value)
     rms = jnp.sqrt((i2[1] - i2[0]) / (window.duration_s - window.settle_s))
     return rms.astype(jnp.float64), code  # a float32 scheme's value, exactly, in float64
 
 
 def _diagnostic_outputs(t, y, case):
-    out = dynamics.outputs(t, y, case)
-    return jnp.stack([out["normal_N"][0], y[dynamics.TH]])
+    """(front normal force [N], pitch [rad]) at one step."""
+    return dynamics.outputs(t, y, case)["normal_N"][0], y.body.theta_rad
+
+
+class WindowDiagnostics(eqx.Module):
+    """Contact statistics of the front slipper over a window's scored part (each a scalar, or an array
+    over windows): contact onsets on the rail top (F_n > threshold after none) and on the rail-head
+    underside (F_n < -threshold), the sum of squared non-zero pressures |F_n| / A [MPa^2] and the number
+    of contact steps (their ratio's root is the RMS non-zero pressure at a fixed step), max |F_n| [N]
+    and max |pitch| [rad]."""
+
+    onsets_top: jax.Array
+    onsets_underside: jax.Array
+    pressure_sq_sum_MPa2: jax.Array
+    contact_steps: jax.Array
+    max_abs_force_N: jax.Array
+    max_abs_pitch_rad: jax.Array
 
 
 def window_diagnostics(case, window, track, scheme, max_steps, threshold_N=1.0):
-    """Traceable contact statistics of the front slipper over one window's scored part, from every step.
-
-    Returns (numbers of contact onsets on the rail top and on the rail-head underside, the sum of
-    squared non-zero pressures [MPa^2] and the number of contact steps, max |F_n| [N], max |pitch|
-    [rad]) and the solver result code. Fixed steps weigh every step equally (as analysis.summarise)."""
+    """Traceable contact statistics of the front slipper over one window's scored part, from every step:
+    a `WindowDiagnostics` and the solver result code. Fixed steps weigh every step equally (as
+    analysis.summarise)."""
     c, y0, t0 = window_start(case, window, track)
     t1 = t0 + window.duration_s
     save = solve.SaveStepsFn(_diagnostic_outputs)
-    ts, ys, result, _ = solve.solve(c, y0, t0, t1, scheme, save, max_steps)
+    ts, (fn, th), result, _ = solve.solve(c, y0, t0, t1, scheme, save, max_steps)
     scored = jnp.isfinite(ts) & (ts >= t0 + window.settle_s)
-    fn, th = ys[:, 0], ys[:, 1]
     state = jnp.where(scored, jnp.sign(fn) * (jnp.abs(fn) > threshold_N), 0.0)
     prev = jnp.concatenate([jnp.zeros(1), state[:-1]])
     onset = (state != 0) & (state != prev)
     contact = state != 0
     p = jnp.abs(fn) / c.slippers.area_m2[0] * 1e-6
-    stats = jnp.stack([jnp.sum(onset & (state > 0)), jnp.sum(onset & (state < 0)),
-                       jnp.sum(jnp.where(contact, p**2, 0.0)), jnp.sum(contact),
-                       jnp.max(jnp.where(scored, jnp.abs(fn), 0.0)), jnp.max(jnp.where(scored, jnp.abs(th), 0.0))])
+    stats = WindowDiagnostics(
+        onsets_top=jnp.sum(onset & (state > 0)), onsets_underside=jnp.sum(onset & (state < 0)),
+        pressure_sq_sum_MPa2=jnp.sum(jnp.where(contact, p**2, 0.0)), contact_steps=jnp.sum(contact),
+        max_abs_force_N=jnp.max(jnp.where(scored, jnp.abs(fn), 0.0)),
+        max_abs_pitch_rad=jnp.max(jnp.where(scored, jnp.abs(th), 0.0)))
     return stats, result._value
 
 

@@ -14,7 +14,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from . import records  # noqa: E402
-from .dynamics import VX, X  # noqa: E402
 from .loads import G_M_S2  # noqa: E402
 
 
@@ -52,9 +51,9 @@ def envelope(t, y, n_bins=4000):
 def fig14(ts, ys, fn_front_N, v_bins, rms_p_MPa):
     """Fig. 14: (a) displacement, (b) velocity, (c) front normal force vs time, (d) RMS non-zero pressure vs speed."""
     fig, ax = plt.subplots(2, 2, figsize=(10, 7))
-    ax[0, 0].plot(ts, ys[:, X])
+    ax[0, 0].plot(ts, ys.body.x_m)
     ax[0, 0].set(xlabel="time [s]", ylabel="sliding displacement [m]", title="(a)")
-    ax[0, 1].plot(ts, ys[:, VX])
+    ax[0, 1].plot(ts, ys.body.vx_m_s)
     ax[0, 1].set(xlabel="time [s]", ylabel="sliding velocity [m/s]", title="(b)")
     tc, lo, hi = envelope(ts, fn_front_N)
     ax[1, 0].fill_between(tc, lo, hi, lw=0)
@@ -68,8 +67,8 @@ def fig14(ts, ys, fn_front_N, v_bins, rms_p_MPa):
 def fig21(ts, ys, paper=None):
     """Fig. 21: sliding displacement and velocity against time, with the paper's maxima marked."""
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    ax[0].plot(ts, ys[:, X], label="jaxsled")
-    ax[1].plot(ts, ys[:, VX], label="jaxsled")
+    ax[0].plot(ts, ys.body.x_m, label="jaxsled")
+    ax[1].plot(ts, ys.body.vx_m_s, label="jaxsled")
     if paper:
         ax[0].plot([paper["total_time_s"]], [paper["max_displacement_m"]], "k*", ms=10, label="paper (computation)")
         ax[1].plot([paper["total_time_s"]], [paper["max_velocity_m_s"]], "k*", ms=10, label="paper (computation)")

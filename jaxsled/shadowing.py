@@ -35,7 +35,7 @@ import numpy as np
 
 from . import dynamics, montecarlo, solve
 from .loads import G_M_S2
-from .lyapunov import dynamic_slots, flow
+from .lyapunov import flow, motion_vector, state_tangent
 from .track import check_seeds
 
 
@@ -137,16 +137,13 @@ def nilss_derivative(seg, duration_s, first=0):
     return (jnp.sum(seg.dIv[sl], axis=0) + jnp.einsum("ku,kpu->p", seg.dIw[sl], a[sl]) + dilation) / duration_s, a
 
 
-def _state_scale(case):
-    """Scale of each dynamic slot for the least-squares norm [SI per unit]: 1 um of position, 1 urad
-    of pitch, 1 mm/s of rate (a shoe's deflection as a position), so that the norm weighs the
-    heave, pitch and shoe motions alike."""
-    n = dynamics.state_size(case)
-    scale = np.ones(n)
-    pos, vel = dynamics.slots(n)
-    scale[list(pos)] = 1e-6
-    scale[list(vel)] = 1e-3
-    return scale[dynamic_slots(case)]
+def _state_scale(state):
+    """Scale of each component of the motion (`motion_vector`) for the least-squares norm [SI per unit]:
+    1 um of position, 1 urad of pitch, 1 mm/s of rate (a shoe's deflection as a position), so that the
+    norm weighs the heave, pitch and shoe motions alike."""
+    ones = jax.tree.map(jnp.ones_like, state)
+    rates = jax.tree.map(lambda a: 1e-3 * a, ones)
+    return motion_vector(rates.with_positions(tuple(1e-6 * q for q in ones.positions())))
 
 
 def _window_nilss(case, space, u_point, window, track, scheme, n_unstable, segment_s, key):
@@ -155,8 +152,7 @@ def _window_nilss(case, space, u_point, window, track, scheme, n_unstable, segme
     enters the least squares), the objective's derivative is summed over the scored segments."""
     c, y0, t0 = montecarlo.window_start(montecarlo.apply_design(case, space.fields(space.to_si(u_point))),
                                         window, track)
-    keep = jnp.asarray(dynamic_slots(c))
-    scale = jnp.asarray(_state_scale(c))
+    scale = _state_scale(y0)
     n_seg = int(round(window.duration_s / segment_s))
     n_settle = int(round(window.settle_s / segment_s))
 
@@ -166,17 +162,17 @@ def _window_nilss(case, space, u_point, window, track, scheme, n_unstable, segme
 
     def step(state, V, S):
         yy, t = state
-        full = jnp.zeros((yy.shape[0], V.shape[1])).at[keep].set(V * scale[:, None])
 
         def col(v, s_dir):
-            return jax.jvp(lambda a, b: f(a, b, t), (yy, u_point), (v, s_dir), has_aux=True)
+            y1, dy, ok = jax.jvp(lambda a, b: f(a, b, t), (yy, u_point), (state_tangent(yy, v), s_dir), has_aux=True)
+            return y1, motion_vector(dy), dy.ay2_integral_m2_s3, ok
 
-        y1, dy, ok = jax.vmap(col, in_axes=(1, 1), out_axes=(None, 1, None))(full, S)
+        y1, dy, di, ok = jax.vmap(col, in_axes=(1, 1), out_axes=(None, 1, 0, None))(V * scale[:, None], S)
         # the accumulator's tangent starts at 0 on every segment: its end value is the increment's
-        inc = y1[dynamics.AY2] - yy[dynamics.AY2]
-        return (y1, t + segment_s), dy[keep] / scale[:, None], inc, dy[dynamics.AY2], ok
+        inc = y1.ay2_integral_m2_s3 - yy.ay2_integral_m2_s3
+        return (y1, t + segment_s), dy / scale[:, None], inc, di, ok
 
-    seg = nilss_segments(step, (y0, t0), n_seg, n_unstable, u_point.shape[0], keep.size, key)
+    seg = nilss_segments(step, (y0, t0), n_seg, n_unstable, u_point.shape[0], scale.size, key)
     scored = window.duration_s - window.settle_s
     ms = jnp.sum(seg.inc[n_settle:]) / scored  # the segments' own trajectory (its steps restart at each segment)
     dms, _ = nilss_derivative(seg, scored, first=n_settle)

@@ -1,7 +1,7 @@
 """One simulation entry point, `simulate`, over diffrax; its behaviour is set by a `Scheme` and a `Save`.
 
 Schemes (solver + step control) offered:
-- `symplectic_euler(dt_s)`: semi-implicit Euler on the flat state, written as a diffrax solver
+- `symplectic_euler(dt_s)`: semi-implicit Euler on the state's coordinates and rates, written as a diffrax solver
   class (`SymplecticEuler`); the default (`default_scheme(case)`) runs it at the step derived from
   the case's time scales (`derived_step_s`: 1.9e-5 s on the built-in cases);
 - `rk4(dt_s)`: classical RK4 at a fixed step, a diffrax solver class (`RK4`);
@@ -27,9 +27,9 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.flatten_util import ravel_pytree
 
 from . import dynamics, validate
-from .dynamics import slots, state_size
 
 
 class SimulationError(RuntimeError):
@@ -37,7 +37,8 @@ class SimulationError(RuntimeError):
 
 
 class AbstractFixedStep(diffrax.AbstractSolver):
-    """A one-step explicit scheme for constant steps: no error estimate, linear dense output."""
+    """A one-step explicit scheme for constant steps: no error estimate, linear dense output. The state
+    y is any pytree of arrays (as in diffrax); the schemes step it leaf by leaf (`jax.tree.map`)."""
 
     term_structure: ClassVar = diffrax.AbstractTerm
     interpolation_cls: ClassVar = diffrax.LocalLinearInterpolation
@@ -69,35 +70,53 @@ class RK4(AbstractFixedStep):
         return 4
 
     def advance(self, f, t0, t1, y0):
-        h = (t1 - t0).astype(y0.dtype)
+        """y1 = y0 + h/6 (k1 + 2 k2 + 2 k3 + k4), k1 = f(t0, y0), k2 = f(t0 + h/2, y0 + h/2 k1),
+        k3 = f(t0 + h/2, y0 + h/2 k2), k4 = f(t1, y0 + h k3), leaf by leaf."""
+        h = (t1 - t0).astype(_dtype(y0))
         k1 = f(t0, y0)
-        k2 = f(t0 + 0.5 * h, y0 + 0.5 * h * k1)
-        k3 = f(t0 + 0.5 * h, y0 + 0.5 * h * k2)
-        k4 = f(t1, y0 + h * k3)
-        return y0 + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        k2 = f(t0 + 0.5 * h, _axpy(0.5 * h, k1, y0))
+        k3 = f(t0 + 0.5 * h, _axpy(0.5 * h, k2, y0))
+        k4 = f(t1, _axpy(h, k3, y0))
+        return jax.tree.map(lambda y, a, b, c, d: y + (h / 6.0) * (a + 2.0 * b + 2.0 * c + d), y0, k1, k2, k3, k4)
+
+
+def _dtype(tree):
+    """The floating dtype of a state pytree (its first leaf's)."""
+    return jax.tree.leaves(tree)[0].dtype
+
+
+def _axpy(a, x, y):
+    """y + a x, leaf by leaf."""
+    return jax.tree.map(lambda yi, xi: yi + a * xi, y, x)
 
 
 class SymplecticEuler(AbstractFixedStep):
-    """Semi-implicit Euler on a flat state: velocities first, then positions with the new velocities.
+    """Semi-implicit Euler: velocities first, then positions with the new velocities,
 
-    One vector-field evaluation per step; first order; symplectic for conservative forces.
-    Slots not listed as positions (velocities, accumulators) take an explicit Euler update.
-    The slots default to the state layout of `dynamics.slots` for the state's size.
+        v1 = v0 + dt a0,   q1 = q0 + dt v1 = (q0 + dt v0) + dt^2 a0,
+
+    and an explicit Euler step y1 = y0 + dt y0' for every other leaf (accumulators). One vector-field
+    evaluation per step; first order; symplectic for conservative forces. The state is a pytree with
+    `positions()` and `velocities()` (matching tuples of leaves), as `dynamics.SledState`; the
+    derivative the vector field returns is one too (its `velocities()` are the accelerations a0).
+
+    The update runs on the flattened state (`ravel_pytree`) as one vector operation and one
+    scatter-add: XLA contracts multiply-adds into fused ones (FMA) within its fusions, so the same
+    arithmetic written leaf by leaf rounds differently in the last bit (measured on dang2022's shoes);
+    on one vector it compiles to what the flat state of earlier releases did, bit for bit.
     """
-
-    position_slots: tuple[int, ...] | None = eqx.field(static=True, default=None)
-    velocity_slots: tuple[int, ...] | None = eqx.field(static=True, default=None)
 
     def order(self, terms):
         return 1
 
     def advance(self, f, t0, t1, y0):
-        dt = (t1 - t0).astype(y0.dtype)
+        dt = (t1 - t0).astype(_dtype(y0))
         d = f(t0, y0)
-        pos, vel = slots(y0.shape[0]) if self.position_slots is None else (self.position_slots, self.velocity_slots)
-        pos, vel = jnp.array(pos), jnp.array(vel)
-        # q1 = q0 + dt v1 = q0 + dt (v0 + dt a0)
-        return (y0 + dt * d).at[pos].add(dt * dt * d[vel])
+        y, unravel = ravel_pytree(y0)
+        dy = ravel_pytree(d)[0]
+        pos = dynamics.flat_indices(y0, lambda s: s.positions())
+        vel = dynamics.flat_indices(y0, lambda s: s.velocities())
+        return unravel((y + dt * dy).at[pos].add(dt * dt * dy[vel]))
 
 
 class Scheme(eqx.Module):
@@ -248,10 +267,11 @@ def default_scheme(case, *variants, dtype="float64"):
 
 
 class Solution(eqx.Module):
-    """ts [s], states ys (n, 7), the number of accepted steps, and the scheme's name."""
+    """ts [s] (n,), the saved states ys (a `dynamics.SledState` whose every leaf has a leading axis of
+    the n saved times, e.g. `ys.body.vx_m_s` (n,)), the number of accepted steps, and the scheme's name."""
 
     ts: jax.Array
-    ys: jax.Array
+    ys: dynamics.SledState
     num_steps: jax.Array
     scheme: str = eqx.field(static=True)
 
@@ -325,7 +345,9 @@ def _vector_field_float32(t, y, case):
 
 
 def solve(case, y0, t0_s, t1_s, scheme, save, max_steps, adjoint=None, progress=False):
-    """The pure, traceable solve: returns (ts, ys, result, num_steps). Vmappable over case and y0.
+    """The pure, traceable solve of the SledState y0 from t0_s to t1_s [s]: returns (ts, ys, result,
+    num_steps), ys the saved states (a SledState with a leading time axis, or what a SaveStepsFn's fn
+    returns). Vmappable over case and y0.
 
     With scheme.dtype "float32" the case and y0 are rounded to float32 and the vector field sees the
     time in float32; diffrax keeps its times in float64 (so the steps land where they would)."""
@@ -360,25 +382,26 @@ def check(ts, ys, result, case, t1_s, what="simulation"):
         msg = result_message(first)
         raise SimulationError(f"{what}: the solver failed before t = {t1_s} s ({msg}); "
                               f"{int(np.sum(codes != 0))} of {codes.size} runs failed")
-    y = np.asarray(ys)
     finite_rows = np.isfinite(np.asarray(ts))
-    yv = y[finite_rows] if y.ndim == 2 else y
-    if not np.all(np.isfinite(yv)):
-        bad = np.argwhere(~np.isfinite(yv))[0]
-        raise SimulationError(f"{what}: non-finite state at save index {tuple(bad)} (state slot {bad[-1]}); "
-                              "the integration diverged: reduce the step or check the contact parameters")
+    yv = dynamics.at(dynamics.numpy(ys), finite_rows) if np.ndim(ts) == 1 else dynamics.numpy(ys)
+    for path, leaf in jax.tree_util.tree_leaves_with_path(yv):
+        if not np.all(np.isfinite(leaf)):
+            bad = np.argwhere(~np.isfinite(leaf))[0]
+            raise SimulationError(f"{what}: non-finite state at save index {tuple(bad)} (state "
+                                  f"{jax.tree_util.keystr(path)}); the integration diverged: reduce the step or "
+                                  "check the contact parameters")
     x_end = np.asarray(case.track.x0_m + case.track.length_m)
     front = float(np.max(np.asarray(case.slippers.xi_m)))
-    x_reached = np.max(yv[..., dynamics.X]) + front
+    x_reached = np.max(yv.body.x_m) + front
     if np.any(x_reached > x_end):
         raise SimulationError(f"{what}: the sled reached x = {np.max(x_reached):.1f} m, beyond the track profile "
                               f"(ends at {np.max(x_end):.1f} m); supply a longer profile")
     rear = float(np.min(np.asarray(case.slippers.xi_m)))
-    x_start = np.min(yv[..., dynamics.X]) + rear
+    x_start = np.min(yv.body.x_m) + rear
     if np.any(x_start < np.asarray(case.track.x0_m)):
         raise SimulationError(f"{what}: the rear slipper was at x = {np.min(x_start):.2f} m, before the track "
                               f"profile starts ({np.min(np.asarray(case.track.x0_m)):.2f} m); supply a longer profile")
-    lift_off = np.abs(yv[..., dynamics.Y]).max()
+    lift_off = np.abs(yv.body.y_m).max()
     bound = lift_off_bound_m(case)
     if lift_off > bound:
         raise SimulationError(f"{what}: the sled left the rail (|y| = {lift_off:.3f} m > {bound:.3f} m)")
@@ -394,52 +417,72 @@ MAX_SPEED_M_S = 4000.0  # a rocket sled tops out below 3 km/s (the record: 2868 
 # reaches 1870 m/s): a speed above 4 km/s is a unit mistake (km/h), not a run; the bound of every speed read in
 MAX_PITCH_RAD = 0.2  # 11 deg: 0.56 m of height at the 2.8 m lever arm of the built-in slippers, beyond the
 # lift-off bound of `check` (0.5 m + gap); a pitch of a few degrees given as radians (1 for 1 deg) is refused
-STATE_NAMES = ("x (track position [m])", "vx (speed along the track [m/s])", "y_c (height above the rail top [m])",
-               "vy (heave rate [m/s])", "theta (pitch [rad])", "omega (pitch rate [rad/s])",
-               "I_ay2 (integral of the squared front a_y [m^2/s^3])")
+STATE_NAMES = {"body.x_m": "track position [m]", "body.vx_m_s": "speed along the track [m/s]",
+               "body.y_m": "height above the rail top [m]", "body.vy_m_s": "heave rate [m/s]",
+               "body.theta_rad": "pitch [rad]", "body.omega_rad_s": "pitch rate [rad/s]",
+               "shoes.deflection_m": "each shoe's deflection [m]",
+               "shoes.rate_m_s": "each shoe's deflection rate [m/s]",
+               "ay2_integral_m2_s3": "integral of the squared front a_y [m^2/s^3]"}
+
+
+def _start_values(case, y0, what):
+    """{field path: NumPy value} of a start state: a dynamics.SledState of the case's structure (shoes
+    for compliant slippers, one value per slipper; scalars elsewhere), every value finite."""
+    if not isinstance(y0, dynamics.SledState):
+        raise TypeError(f"{what}: y0 = {y0!r:.80} ({type(y0).__name__}); expected a dynamics.SledState (e.g. "
+                        "dynamics.rest_state(case, x_m, vx_m_s, t_s), changed with equinox.tree_at)")
+    if (y0.shoes is None) != (case.mount is None):
+        raise ValueError(f"{what}: y0.shoes = {y0.shoes!r:.60}; expected " + (
+            "None (the case's slippers are rigid)" if case.mount is None else
+            "dynamics.Shoes (the case's slippers are compliant: each shoe's deflection and rate)"))
+    n = case.slippers.count
+    out = {}
+    for path, leaf in jax.tree_util.tree_leaves_with_path(y0):
+        name = jax.tree_util.keystr(path)[1:]
+        try:
+            v = np.asarray(leaf, dtype=np.float64)
+        except (TypeError, ValueError) as err:
+            raise TypeError(f"{what}: y0.{name} = {leaf!r:.60}; expected numbers ({STATE_NAMES[name]})") from err
+        shape = (n,) if name.startswith("shoes.") else ()
+        if v.shape != shape:
+            raise ValueError(f"{what}: y0.{name} has shape {v.shape}; expected {shape} ({STATE_NAMES[name]})")
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"{what}: y0.{name} ({STATE_NAMES[name]}) = {v}; expected a finite number")
+        out[name] = v
+    return out
 
 
 def check_start_state(case, y0, what="simulate"):
-    """A start state of the case, checked in NumPy before any compile: its shape, finite slots, a speed
-    in 0-MAX_SPEED_M_S, the slippers on the track profile and within the lift-off bound of the rail,
-    a plausible pitch and I_ay2 >= 0; the error names the slot (dynamics' layout)."""
-    n = state_size(case)
-    try:
-        y = np.asarray(y0, dtype=np.float64)
-    except (TypeError, ValueError) as err:
-        raise TypeError(f"{what}: y0 = {y0!r}; expected {n} numbers (the state: {', '.join(STATE_NAMES)})") from err
-    if y.shape != (n,):
-        raise ValueError(f"{what}: y0 has shape {y.shape}; expected ({n},)"
-                         + ("" if n == dynamics.STATE_SIZE else " (7 slots, then each slipper's deflection and rate)"))
-    names = STATE_NAMES + tuple(f"slipper {j}'s {k}" for k in ("deflection [m]", "deflection rate [m/s]")
-                                for j in range((n - dynamics.STATE_SIZE) // 2))
-    bad = np.flatnonzero(~np.isfinite(y))
-    if bad.size:
-        i = int(bad[0])
-        raise ValueError(f"{what}: y0[{i}], {names[i]}, = {y[i]}; expected a finite number")
-    v = y[dynamics.VX]
+    """A start state of the case (a `dynamics.SledState`), checked in NumPy before any compile: its
+    structure and finite values, a speed in 0-MAX_SPEED_M_S, the slippers on the track profile and
+    within the lift-off bound of the rail, a plausible pitch and an accumulator >= 0; the error names
+    the field (`y0.body.vx_m_s`). Returns {field path: NumPy value}."""
+    y = _start_values(case, y0, what)
+    v = float(y["body.vx_m_s"])
     if not 0.0 <= v <= MAX_SPEED_M_S:
-        raise ValueError(f"{what}: y0[{dynamics.VX}], {names[dynamics.VX]}, = {v:g} m/s; expected 0-{MAX_SPEED_M_S:g} "
-                         "m/s (the sled runs forward, and a rocket sled tops out below 3 km/s)"
+        raise ValueError(f"{what}: y0.body.vx_m_s (speed along the track [m/s]) = {v:g} m/s; expected "
+                         f"0-{MAX_SPEED_M_S:g} m/s (the sled runs forward, and a rocket sled tops out below 3 km/s)"
                          + (": this looks like km/h" if v > MAX_SPEED_M_S else ""))
     xi = np.asarray(case.slippers.xi_m)
     tr = case.track  # in NumPy: an eager JAX operation would compile
     x0 = np.asarray(tr.x0_m, dtype=np.float64)
     x0, x1 = float(np.min(x0)), float(np.max(x0 + np.asarray(tr.ds_m) * (np.shape(tr.heights_m)[-1] - 1)))
-    lo, hi = y[dynamics.X] + xi.min(), y[dynamics.X] + xi.max()
+    x = float(y["body.x_m"])
+    lo, hi = x + xi.min(), x + xi.max()
     if lo < x0 or hi > x1:
-        raise ValueError(f"{what}: y0[{dynamics.X}], {names[dynamics.X]}, = {y[dynamics.X]:g} m puts the slippers at "
-                         f"{lo:.2f}-{hi:.2f} m, off the track profile ({x0:.2f}-{x1:.2f} m); expected a start on the rail")
-    bound = lift_off_bound_m(case)
-    if abs(y[dynamics.Y]) > bound:
-        raise ValueError(f"{what}: y0[{dynamics.Y}], {names[dynamics.Y]}, = {y[dynamics.Y]:g} m; expected within "
+        raise ValueError(f"{what}: y0.body.x_m (track position [m]) = {x:g} m puts the slippers at {lo:.2f}-{hi:.2f} "
+                         f"m, off the track profile ({x0:.2f}-{x1:.2f} m); expected a start on the rail")
+    bound, h = lift_off_bound_m(case), float(y["body.y_m"])
+    if abs(h) > bound:
+        raise ValueError(f"{what}: y0.body.y_m (height above the rail top [m]) = {h:g} m; expected within "
                          f"+-{bound:.3f} m of the rail (beyond it the sled has left the rail): heights are in metres, "
                          "e.g. 1e-3")
-    if abs(y[dynamics.TH]) > MAX_PITCH_RAD:
-        raise ValueError(f"{what}: y0[{dynamics.TH}], {names[dynamics.TH]}, = {y[dynamics.TH]:g} rad; expected "
-                         f"|theta| <= {MAX_PITCH_RAD} rad (the slippers would be off the rail): degrees given as radians?")
-    if y[dynamics.AY2] < 0:
-        raise ValueError(f"{what}: y0[{dynamics.AY2}], {names[dynamics.AY2]}, = {y[dynamics.AY2]:g}; expected >= 0 "
+    th = float(y["body.theta_rad"])
+    if abs(th) > MAX_PITCH_RAD:
+        raise ValueError(f"{what}: y0.body.theta_rad (pitch [rad]) = {th:g} rad; expected |theta| <= "
+                         f"{MAX_PITCH_RAD} rad (the slippers would be off the rail): degrees given as radians?")
+    if y["ay2_integral_m2_s3"] < 0:
+        raise ValueError(f"{what}: y0.ay2_integral_m2_s3 = {float(y['ay2_integral_m2_s3']):g}; expected >= 0 "
                          "(an integral of a square; 0 at the start of a run)")
     return y
 
@@ -520,7 +563,7 @@ def simulate(case, t0_s=0.0, t1_s=None, y0=None, scheme=None, save=None, adjoint
     if y0 is not None:
         check_start_state(case, y0, "simulate")
     scheme = _run_scheme(case, scheme, "simulate")
-    y0 = dynamics.rest_state(case) if y0 is None else jnp.asarray(y0, dtype=jnp.float64)
+    y0 = dynamics.rest_state(case) if y0 is None else jax.tree.map(lambda a: jnp.asarray(a, dtype=jnp.float64), y0)
     n = scheme.max_steps(t1_s - t0_s) if max_steps is None else check_max_steps(max_steps, scheme, t1_s - t0_s,
                                                                                 "simulate")
     if max_steps is None and not isinstance(save, SaveSteps):
@@ -531,7 +574,7 @@ def simulate(case, t0_s=0.0, t1_s=None, y0=None, scheme=None, save=None, adjoint
     check(ts, ys, result, case, t1_s)
     if isinstance(save, SaveSteps):
         k = int(nsteps) + 1
-        ts, ys = ts[:k], ys[:k]
+        ts, ys = ts[:k], dynamics.at(ys, slice(0, k))
     return Solution(ts, ys, nsteps, scheme.name)
 
 
@@ -616,7 +659,8 @@ def simulate_many(cases, t0_s=0.0, t1_s=None, scheme=None, devices=None):
                                                  (static, t0, t1, scheme), arrays, devices, min_share=2)
     out = []
     for i, c in enumerate(cases):
-        check(ts[i], ys[i], jax.tree.map(lambda a: a[i], result), c, t1_s, what=f"simulate_many: case {i}")
+        check(ts[i], dynamics.at(ys, i), jax.tree.map(lambda a: a[i], result), c, t1_s, what=f"simulate_many: case {i}")
         k = int(nsteps[i]) + 1
-        out.append(Solution(jnp.asarray(ts[i, :k]), jnp.asarray(ys[i, :k]), nsteps[i], scheme.name))
+        out.append(Solution(jnp.asarray(ts[i, :k]), jax.tree.map(jnp.asarray, dynamics.at(ys, (i, slice(0, k)))),
+                            nsteps[i], scheme.name))
     return out

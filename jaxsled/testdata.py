@@ -33,8 +33,7 @@ from pathlib import Path
 import equinox as eqx
 import numpy as np
 
-from . import analysis, solve
-from .dynamics import VX, X
+from . import analysis, dynamics, solve
 from .loads import G_M_S2
 
 COLUMNS = ("t_s", "x_m", "vx_m_s", "ay_front_g", "ay_front_m_s2")
@@ -289,10 +288,10 @@ def synthetic_record(solution, case, rate_hz=1000.0, noise_m=0.5, noise_m_s=0.5,
     velocity and noise_g [g] on a_y, drawn with `seed`. For examples and tests, not data."""
     ts = np.asarray(solution.ts)
     idx = np.unique(np.searchsorted(ts, np.arange(ts[0], ts[-1], 1.0 / rate_hz)))
-    sub = solve.Solution(solution.ts[idx], solution.ys[idx], solution.num_steps, solution.scheme)
-    ys = np.asarray(sub.ys)
+    sub = solve.Solution(solution.ts[idx], dynamics.at(solution.ys, idx), solution.num_steps, solution.scheme)
+    ys = dynamics.numpy(sub.ys)
     ay = analysis.step_outputs(sub, case)["ay_front_m_s2"]
     rng = np.random.default_rng(seed)
     n = idx.size
-    return (ts[idx], ys[:, X] + rng.normal(0, noise_m, n), ys[:, VX] + rng.normal(0, noise_m_s, n),
+    return (ts[idx], ys.body.x_m + rng.normal(0, noise_m, n), ys.body.vx_m_s + rng.normal(0, noise_m_s, n),
             ay + rng.normal(0, noise_g * G_M_S2, n))

@@ -14,9 +14,8 @@ import time
 import equinox as eqx
 import numpy as np
 
-from . import analysis, montecarlo, stats, wear
+from . import analysis, dynamics, montecarlo, stats, wear
 from .case import WearProfile
-from .dynamics import VX, X
 from .friction import ConstantFriction, PVFriction, fit_pv_friction
 from .solve import WHOLE_RUN_BATCH, Solution, bucket_steps, simulate, simulate_many
 
@@ -44,7 +43,7 @@ def pass_one_inputs(solution, case, speeds_m_s, half_width_m_s=25.0, trend_speed
     friction inputs are the power-law trends a v^b fitted through the windows at trend_speeds_m_s
     and evaluated at speeds_m_s: positive, smooth, and from the whole run. Windows never reached
     or without contact are left out of the fit."""
-    ts, ys = np.asarray(solution.ts), np.asarray(solution.ys)
+    ts, ys = np.asarray(solution.ts), dynamics.numpy(solution.ys)
     out = analysis.step_outputs(solution, case) if outputs is None else outputs
     w = analysis.step_weights(ts)
     contact = np.abs(out["normal_front_N"]) > analysis.CONTACT_THRESHOLD_N
@@ -52,7 +51,7 @@ def pass_one_inputs(solution, case, speeds_m_s, half_width_m_s=25.0, trend_speed
     def stats(centres):
         p_rms, frac = [], []
         for vc in centres:
-            win = np.abs(ys[:, VX] - vc) <= half_width_m_s
+            win = np.abs(ys.body.vx_m_s - vc) <= half_width_m_s
             p_rms.append(analysis.rms_nonzero(out["pressure_front_MPa"], w, win & contact))
             tw = np.sum(w * win)
             frac.append(float(np.sum(w * win * contact) / tw) if tw > 0 else np.nan)
@@ -99,9 +98,10 @@ class WearResult(eqx.Module):
 
 def window_position(solution, speed_m_s):
     """Sliding distance [m] of a whole run where it first reaches speed_m_s (its end if never)."""
-    ys = np.asarray(solution.ys)
-    i = int(np.argmax(ys[:, VX] >= speed_m_s)) if np.any(ys[:, VX] >= speed_m_s) else ys.shape[0] - 1
-    return float(ys[i, X] - ys[0, X])
+    ys = dynamics.numpy(solution.ys)
+    vx = ys.body.vx_m_s
+    i = int(np.argmax(vx >= speed_m_s)) if np.any(vx >= speed_m_s) else vx.shape[0] - 1
+    return float(ys.body.x_m[i] - ys.body.x_m[0])
 
 
 def pass_one_case(case):
@@ -130,10 +130,10 @@ def wear_for_windows(case, surrogate, speed_m_s, scheme=None):
 
 def wear_from_pass_one(solution, inputs, surrogate, ds_m=1.0, smooth_width=None):
     """Wear rates at the wear speeds (Fig. 17), w(s) (Fig. 18) and h(s) (Fig. 19) from pass 1."""
-    ys = np.asarray(solution.ys)
+    ys = dynamics.numpy(solution.ys)
     rates = np.asarray(wear.wear_rates(surrogate, inputs["speeds_m_s"], inputs["rms_nonzero_pressure_MPa"] * 1e6,
                                        inputs["contact_fraction"], smooth_width))
-    grid, v_s = wear.speed_along_distance(ys[:, X] - ys[0, X], ys[:, VX], ds_m)
+    grid, v_s = wear.speed_along_distance(ys.body.x_m - ys.body.x_m[0], ys.body.vx_m_s, ds_m)
     w_s, h = wear.wear_height(grid, v_s, inputs["speeds_m_s"], rates)
     return WearResult(inputs["speeds_m_s"], rates, grid, v_s, np.asarray(w_s), np.asarray(h))
 
@@ -273,14 +273,13 @@ def two_pass_summary(res, surrogate, m5, whole, t1_s, quick=False, seed=None, su
     the ratios with / without wear at 1700 m/s, in the Mach-5 windows (`mach5_wear_ratios`: m5) and
     over whole runs (`whole_run_wear_ratio`: whole, or None). summaries: the passes' `analysis.summarise`
     (s1, s2), if already computed."""
-    from .dynamics import TH
 
     s1, s2 = summaries or (analysis.summarise(res.pass1, res.case1)[0], analysis.summarise(res.pass2, res.case2)[0])
     wr, inp = res.wear, res.inputs
-    ts1, ys1 = np.asarray(res.pass1.ts), np.asarray(res.pass1.ys)
-    ts2, ys2 = np.asarray(res.pass2.ts), np.asarray(res.pass2.ys)
-    slope1 = analysis.pitch_amplitude_trend(ts1, ys1[:, TH])[2]
-    slope2 = analysis.pitch_amplitude_trend(ts2, ys2[:, TH])[2]
+    ts1, ys1 = np.asarray(res.pass1.ts), dynamics.numpy(res.pass1.ys)
+    ts2, ys2 = np.asarray(res.pass2.ts), dynamics.numpy(res.pass2.ys)
+    slope1 = analysis.pitch_amplitude_trend(ts1, ys1.body.theta_rad)[2]
+    slope2 = analysis.pitch_amplitude_trend(ts2, ys2.body.theta_rad)[2]
     v_centres = np.arange(100.0, 1800.0, 100.0)
     rms1 = analysis.rms_by_speed(ts1, ys1, v_centres, 25.0)
     rms2 = analysis.rms_by_speed(ts2, ys2, v_centres, 25.0)

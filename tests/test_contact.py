@@ -55,9 +55,9 @@ def test_two_sided_signs():
 def _drop(case, v0, t1=3e-3, dt=1e-7):
     """Drop the sled (no pitch) at v0 [m/s] onto a flat rail with gravity off; return the rebound speed."""
     case = eqx_tree_gravity(case)
-    y0 = jnp.array([0.0, 0.0, 1e-6, -v0, 0.0, 0.0, 0.0])
+    y0 = dynamics.make_state(y_m=1e-6, vy_m_s=-v0)
     ts, ys, res, n = solve.solve(case, y0, 0.0, t1, solve.rk4(dt), solve.SaveEnd(), 40000)
-    return float(ys[-1, dynamics.VY])
+    return float(ys.body.vy_m_s[-1])
 
 
 def eqx_tree_gravity(case):
@@ -95,11 +95,11 @@ def test_static_sag():
     """At rest on a flat rail the slippers sink by (m g / N / K)^(1/e)."""
     m = 600.0
     case = make_case(mass_kg=m, c=3e5)
-    y0 = jnp.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    y0 = dynamics.make_state()
     ts, ys, res, n = solve.solve(case, y0, 0.0, 0.3, solve.rk4(1e-5), solve.SaveEnd(), 40000)
     expected = contact.static_sag(m * G_M_S2 / 3, K, E)
-    assert -float(ys[-1, dynamics.Y]) == pytest.approx(expected, rel=1e-3)
-    assert abs(float(ys[-1, dynamics.VY])) < 1e-6
+    assert -float(ys.body.y_m[-1]) == pytest.approx(expected, rel=1e-3)
+    assert abs(float(ys.body.vy_m_s[-1])) < 1e-6
 
 
 def test_contact_laws_are_checked(release_case):

@@ -21,7 +21,8 @@ def setup():
     prof = jax.tree.map(lambda a: a[0], track.synthesize(TrackSpectrum(scale=0.05), 300.0, 0.05, [3], x0_m=-50.0))
     case = make_case(track=prof)
     # the front lifts off the bottom and strikes the rail-head underside within T1: every parameter matters
-    y0 = dynamics.rest_state(case, 0.0, 800.0).at[3].set(1.2).at[5].set(1.0)
+    y0 = eqx.tree_at(lambda y: (y.body.vy_m_s, y.body.omega_rad_s), dynamics.rest_state(case, 0.0, 800.0),
+                     (jnp.asarray(1.2), jnp.asarray(1.0)))
     base = jnp.array([1.9e-3, 2e10, 5e4, 1.5, 1e-5])
     return case, y0, base
 

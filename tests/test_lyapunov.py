@@ -16,13 +16,12 @@ from .conftest import rk4_segment
 WINDOW = montecarlo.Window()
 
 
-def _direction(n):
-    """A state perturbation of physical size: 1 mm in x, 1 mm/s in every rate, 1 um / 1 urad elsewhere."""
-    v = np.zeros(n)
-    v[:6] = [1e-3, 1e-3, 1e-6, 1e-3, 1e-6, 1e-3]
-    m = (n - 7) // 2
-    v[7:7 + m], v[7 + m:] = 1e-6, 1e-3
-    return v
+def _direction(y):
+    """A perturbation of the state y of physical size: 1 mm in x, 1 mm/s in every rate, 1 um / 1 urad
+    elsewhere (the shoes' deflections 1 um), 0 in the accumulator."""
+    rates = jax.tree.map(lambda a: jnp.full_like(a, 1e-3), y)
+    d = rates.with_positions(tuple(jnp.full_like(q, 1e-6) for q in y.positions()))
+    return eqx.tree_at(lambda s: (s.body.x_m, s.ay2_integral_m2_s3), d, (jnp.asarray(1e-3), jnp.asarray(0.0)))
 
 
 @pytest.mark.parametrize("name,smooth", [("dang2022", False), ("dang2022", True), ("dang2022_rigid", False)])
@@ -41,7 +40,7 @@ def test_tangent_matches_differences_across_contacts(name, smooth):
         c, y0, t0 = montecarlo.window_start(case, WINDOW, jax.tree.map(lambda a: a[s], tracks))
         t_in = 0.03 + 0.01 * s
         y, _ = lyapunov.flow(c, y0, t0, t_in, scheme)
-        r = lyapunov.tangent_check(c, y, float(t0) + t_in, _direction(y.shape[0]), gap_direction_m=1e-6,
+        r = lyapunov.tangent_check(c, y, float(t0) + t_in, _direction(y), gap_direction_m=1e-6,
                                    horizon_s=1e-3, eps=(1e-2, 1e-3, 1e-4), scheme=scheme)
         events += r["onsets"] + r["separations"]
         errors.append(r["rel_error"])
@@ -76,7 +75,7 @@ def test_tangent_check_sees_a_wrong_tangent(paper_case):
     wrong = eqx.tree_at(lambda c: c.contact, paper_case, _WrongTangentContact())
     c, y0, t0 = montecarlo.window_start(wrong, WINDOW, jax.tree.map(lambda a: a[0], tracks))
     y, _ = lyapunov.flow(c, y0, t0, 0.04, scheme)
-    r = lyapunov.tangent_check(c, y, float(t0) + 0.04, _direction(y.shape[0]), horizon_s=1e-3, scheme=scheme)
+    r = lyapunov.tangent_check(c, y, float(t0) + 0.04, _direction(y), horizon_s=1e-3, scheme=scheme)
     assert r["onsets"] + r["separations"] > 0
     assert r["rel_error"].min() > 1e-2, r["rel_error"]
 
@@ -123,11 +122,13 @@ def test_bad_settings_refused(paper_case):
         lyapunov.lyapunov_exponents(paper_case, WINDOW, [1, 2], segment_s=0.5)
     with pytest.raises(ValueError, match=r"n_vectors = 13; expected an integer in 1\.\.12"):
         lyapunov.lyapunov_exponents(paper_case, WINDOW, [1, 2], n_vectors=13)
-    y0 = np.zeros(13)
+    y0 = jaxsled.dynamics.rest_state(paper_case, 0.0, 1661.7, 9.2)
     with pytest.raises(ValueError, match=r"horizon_s = 0.01 s; expected 1e-05-0.005 s"):
-        lyapunov.tangent_check(paper_case, y0, 9.2, np.ones(13), horizon_s=1e-2)
-    with pytest.raises(ValueError, match=r"direction of shape \(7,\); expected a finite, non-zero state of shape \(13,\)"):
+        lyapunov.tangent_check(paper_case, y0, 9.2, _direction(y0), horizon_s=1e-2)
+    with pytest.raises(ValueError, match=r"direction PyTreeDef\(.*; expected a SledState like y0"):
         lyapunov.tangent_check(paper_case, y0, 9.2, np.ones(7))
+    with pytest.raises(ValueError, match=r"expected a finite, non-zero motion"):
+        lyapunov.tangent_check(paper_case, y0, 9.2, jax.tree.map(jnp.zeros_like, y0))
     with pytest.raises(ValueError, match=r"flow: scheme tsit5.* is adaptive; expected a fixed-step scheme"):
         lyapunov.flow(paper_case, y0, 9.2, 1e-3, solve.adaptive())
 

@@ -25,7 +25,7 @@ def test_evaluate_matches_plain_loop(paper_case):
             t0 = SHORT.t_s
             sol = jaxsled.simulate(case, t0, t0 + SHORT.duration_s, y0=y0,
                                    save=solve.SaveTimes(jnp.array([t0 + SHORT.settle_s, t0 + SHORT.duration_s])))
-            i2 = np.asarray(sol.ys)[:, dynamics.AY2]
+            i2 = np.asarray(sol.ys.ay2_integral_m2_s3)
             loop[i, j] = np.sqrt((i2[1] - i2[0]) / (SHORT.duration_s - SHORT.settle_s)) / G_M_S2
     assert np.allclose(res.values_g, loop, rtol=1e-9)
     assert np.allclose(res.mean_g, loop.mean(axis=1), rtol=1e-12)

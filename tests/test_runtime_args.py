@@ -5,6 +5,7 @@ or compiled (`no_compile` counts JAX's trace and compile events)."""
 import contextlib
 
 import diffrax
+import equinox as eqx
 import jax.monitoring
 import numpy as np
 import pytest
@@ -105,48 +106,56 @@ def test_save_times_are_checked_where_they_are_made():
     assert solve.SaveTimes(np.array([0.3])).ts.shape == (1,)  # one time is a save spec too
 
 
-REST = np.asarray(jaxsled.dynamics.rest_state(CASE))
+REST = jaxsled.dynamics.rest_state(CASE)
+FIELDS = dict(X="x_m", VX="vx_m_s", Y="y_m", VY="vy_m_s", TH="theta_rad", OM="omega_rad_s")
 
 
-def _y0(**slots):
-    y = REST.copy()
-    for k, v in slots.items():
-        y[getattr(jaxsled.dynamics, k)] = v
+def _y0(**changes):
+    """The rest state with body fields (by their short names) or the accumulator (AY2) changed."""
+    y = REST
+    for k, v in changes.items():
+        where = (lambda s: s.ay2_integral_m2_s3) if k == "AY2" else (lambda s, f=FIELDS[k]: getattr(s.body, f))
+        y = eqx.tree_at(where, y, np.float64(v))
     return y
 
 
 @pytest.mark.parametrize("y0, message", [
-    (_y0(VY=np.nan), r"y0\[3\], vy \(heave rate \[m/s\]\), = nan; expected a finite number"),
-    (_y0(VX=1e5), r"y0\[1\], vx \(speed along the track \[m/s\]\), = 100000 m/s; expected 0-4000 m/s.*km/h"),
-    (_y0(VX=-3.0), r"y0\[1\], vx .* = -3 m/s; expected 0-4000 m/s \(the sled runs forward"),
-    (_y0(Y=1.9), r"y0\[2\], y_c \(height above the rail top \[m\]\), = 1.9 m; expected within \+-0.502 m of the rail"),
-    (_y0(TH=5.0), r"y0\[4\], theta \(pitch \[rad\]\), = 5 rad; expected \|theta\| <= 0.2 rad.*degrees given as radians"),
-    (_y0(X=1e4), r"y0\[0\], x \(track position \[m\]\), = 10000 m puts the slippers at 9998.20-10001.80 m, off the "
+    (_y0(VY=np.nan), r"y0.body.vy_m_s \(heave rate \[m/s\]\) = nan; expected a finite number"),
+    (_y0(VX=1e5), r"y0.body.vx_m_s \(speed along the track \[m/s\]\) = 100000 m/s; expected 0-4000 m/s.*km/h"),
+    (_y0(VX=-3.0), r"y0.body.vx_m_s .* = -3 m/s; expected 0-4000 m/s \(the sled runs forward"),
+    (_y0(Y=1.9), r"y0.body.y_m \(height above the rail top \[m\]\) = 1.9 m; expected within \+-0.502 m of the rail"),
+    (_y0(TH=5.0), r"y0.body.theta_rad \(pitch \[rad\]\) = 5 rad; expected \|theta\| <= 0.2 rad.*degrees given as radians"),
+    (_y0(X=1e4), r"y0.body.x_m \(track position \[m\]\) = 10000 m puts the slippers at 9998.20-10001.80 m, off the "
                  r"track profile \(-50.00-150.00 m\)"),
-    (_y0(AY2=-1.0), r"y0\[6\], I_ay2 .* = -1; expected >= 0"),
-    (REST[:6], r"simulate: y0 has shape \(6,\); expected \(7,\)"),
+    (_y0(AY2=-1.0), r"y0.ay2_integral_m2_s3 = -1; expected >= 0"),
+    (eqx.tree_at(lambda s: s.body.x_m, REST, np.zeros(2)), r"simulate: y0.body.x_m has shape \(2,\); expected \(\) "
+                                                           r"\(track position \[m\]\)"),
+    (eqx.tree_at(lambda s: s.shoes, REST, jaxsled.dynamics.Shoes(np.zeros(3), np.zeros(3)), is_leaf=lambda x: x is None),
+     r"simulate: y0.shoes = Shoes\(.*; expected None \(the case's slippers are rigid\)"),
 ])
-def test_start_states_are_checked_slot_by_slot(y0, message):
+def test_start_states_are_checked_field_by_field(y0, message):
     with refused(ValueError, message):
         jaxsled.simulate(CASE, 0.0, 0.5, y0=y0)
 
 
-def test_a_non_numeric_start_state_is_a_type_error():
-    with refused(TypeError, r"simulate: y0 = 'rest'; expected 7 numbers \(the state: x \(track position"):
+def test_a_start_state_that_is_not_a_sled_state_is_a_type_error():
+    with refused(TypeError, r"simulate: y0 = 'rest' \(str\); expected a dynamics.SledState \(e.g. dynamics.rest_state"):
         jaxsled.simulate(CASE, 0.0, 0.5, y0="rest")
+    with refused(TypeError, r"simulate: y0 = .* \(ndarray\); expected a dynamics.SledState"):
+        jaxsled.simulate(CASE, 0.0, 0.5, y0=np.zeros(7))
 
 
 @settings(max_examples=30, deadline=None)
 @given(st.floats(4000.0, 1e9, exclude_min=True))
 def test_any_start_speed_above_the_bound_is_refused(v):
-    with refused(ValueError, r"y0\[1\], vx .*expected 0-4000 m/s"):
+    with refused(ValueError, r"y0.body.vx_m_s .*expected 0-4000 m/s"):
         solve.check_start_state(CASE, _y0(VX=v))
 
 
 @settings(max_examples=30, deadline=None)
 @given(st.floats(0.0, 4000.0))
 def test_any_start_speed_within_the_bound_passes_the_check(v):
-    assert solve.check_start_state(CASE, _y0(VX=v))[1] == v
+    assert solve.check_start_state(CASE, _y0(VX=v))["body.vx_m_s"] == v
 
 
 # --------------------------------------------------------------------------- simulate_many

@@ -16,7 +16,7 @@ from experiments import check_unchanged
 from jaxsled import records
 
 RECORD = Path(__file__).parent / "data" / "unchanged_before.json"
-SUBSET = ("window_rms", "window_diagnostics", "lyapunov", "whole_run")
+SUBSET = ("window_rms", "window_diagnostics", "whole_run")
 
 
 def test_bitwise_differences_name_the_field_and_see_one_ulp():
@@ -30,8 +30,9 @@ def test_bitwise_differences_name_the_field_and_see_one_ulp():
 
 
 def test_key_numbers_unchanged_bitwise():
-    """Window RMS at 3 gaps, window diagnostics, Lyapunov exponents and the whole run's summary, bit for
-    bit as recorded (the record holds the versions of JAX, jaxlib, diffrax and equinox: bits depend on them)."""
+    """Window RMS at 3 gaps, window diagnostics and the whole run's summary and end state, bit for bit as
+    recorded before the named state (the record holds the versions of JAX, jaxlib, diffrax and equinox:
+    bits depend on them). The tangent parts (Lyapunov, gradients) are compared by `check_unchanged`."""
     rec = json.loads(RECORD.read_text())
     prov = rec["provenance"]
     versions = dict(jax=jax.__version__, jaxlib=jaxlib.__version__, diffrax=diffrax.__version__,

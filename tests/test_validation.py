@@ -82,11 +82,11 @@ def test_max_steps_is_an_error():
 
 
 def test_divergence_is_an_error():
-    from jaxsled import solve
+    from jaxsled import dynamics, solve
 
     case = make_case(K=1e14, c=0.0)
-    with pytest.raises(jaxsled.SimulationError, match=r"non-finite|left the rail"):
-        jaxsled.simulate(case, 0.0, 0.05, y0=[0, 0, 1e-3, -5.0, 0, 0, 0], scheme=solve.rk4(1e-4))
+    with pytest.raises(jaxsled.SimulationError, match=r"non-finite state .* \(state \.body\.\w+\)|left the rail"):
+        jaxsled.simulate(case, 0.0, 0.05, y0=dynamics.make_state(y_m=1e-3, vy_m_s=-5.0), scheme=solve.rk4(1e-4))
 
 
 def test_case_folder_missing_key(tmp_path):

@@ -170,7 +170,7 @@ def main(argv=None):
     print(md)
     log("[friction_wear] writing figures")
     rates = wr.rates_m_per_m
-    ay1, ay2 = o1["ay_front_m_s2"], o2["ay_front_m_s2"]
+    ay1, ay2 = o1.ay_front_m_s2, o2.ay_front_m_s2
     rail = np.asarray(case.track.height(wr.s_grid_m))
     figs = {
         "fig14d_pressure_vs_velocity.png": plots.fig14d(inp["trend_speeds_m_s"], inp["trend_window_pressure_MPa"],

@@ -74,9 +74,9 @@ def main(argv=None):
     v_centres = np.arange(100.0, 1800.0, 100.0)
     rms_g = analysis.rms_by_speed(ts, ys, v_centres, 25.0)
     w = analysis.step_weights(ts)
-    contact = np.abs(out["normal_front_N"]) > analysis.CONTACT_THRESHOLD_N
+    contact = np.abs(out.normal_front_N) > analysis.CONTACT_THRESHOLD_N
     vx = ys.body.vx_m_s
-    rms_p = np.array([analysis.rms_nonzero(out["pressure_front_MPa"], w, contact & (np.abs(vx - vc) <= 25.0))
+    rms_p = np.array([analysis.rms_nonzero(out.pressure_front_MPa, w, contact & (np.abs(vx - vc) <= 25.0))
                       for vc in v_centres])
     summary.update(wall_s=time.perf_counter() - wall0, simulate_wall_s=sim_s, t_end_s=t1, quick=a.quick,
                    seed=a.seed, scheme=sol.scheme,
@@ -130,13 +130,13 @@ def main(argv=None):
     log("[reproduce_paper] writing figures")
     paper = {k: v[0] for k, v in analysis.PAPER_TARGETS.items()}
     figs = {
-        "fig14_inputs.png": plots.fig14(ts, ys, out["normal_front_N"], v_centres, rms_p),
+        "fig14_inputs.png": plots.fig14(ts, ys, out.normal_front_N, v_centres, rms_p),
         "fig21_displacement_velocity.png": plots.fig21(ts, ys, paper),
         "fig22_pitch.png": plots.fig22([(ts, ys.body.theta_rad, "jaxsled")]),
-        "fig23_ay_front.png": plots.fig23(ts, out["ay_front_m_s2"]),
+        "fig23_ay_front.png": plots.fig23(ts, out.ay_front_m_s2),
         "fig24_rms_vs_velocity.png": plots.fig24(v_centres, rms_g, label=f"track seed {seed_label}", band=band,
                                                  runs=() if series is None else _test_curve(series)),
-        "fig26_spectrogram.png": plots.fig26(ts, out["ay_front_m_s2"]),
+        "fig26_spectrogram.png": plots.fig26(ts, out.ay_front_m_s2),
     }
     plots.save_all({**figs, **test_figs}, a.out)  # after the results: a figure that fails to write loses none of them
     print(md + ens_md)

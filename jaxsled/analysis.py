@@ -17,15 +17,27 @@ from .loads import G_M_S2
 CONTACT_THRESHOLD_N = 1.0  # |F_n| above this counts as contact ("non-zero" in the paper's statistics)
 
 
+class StepOutputs(eqx.Module):
+    """Outputs at every saved step of a run (NumPy arrays over the n steps): the front slipper's vertical
+    acceleration [m/s^2] (n,), normal force [N] (n,), every slipper's normal force [N] (n, slippers), the
+    front friction coefficient (n,) and contact pressure [MPa] (n,)."""
+
+    ay_front_m_s2: np.ndarray
+    normal_front_N: np.ndarray
+    normal_N: np.ndarray
+    mu_front: np.ndarray
+    pressure_front_MPa: np.ndarray
+
+
 @eqx.filter_jit
 def _outputs_batch(ts, ys, case):
     out = jax.vmap(dynamics.outputs, in_axes=(0, 0, None))(ts, ys, case)
-    return dict(ay_front_m_s2=out["ay_front_m_s2"], normal_front_N=out["normal_N"][:, 0],
-                normal_N=out["normal_N"], mu_front=out["mu"][:, 0], pressure_front_MPa=out["pressure_MPa"][:, 0])
+    return StepOutputs(ay_front_m_s2=out.ay_front_m_s2, normal_front_N=out.normal_N[:, 0], normal_N=out.normal_N,
+                       mu_front=out.mu[:, 0], pressure_front_MPa=out.pressure_MPa[:, 0])
 
 
 def step_outputs(solution, case, chunk=200_000):
-    """Outputs at every saved step as NumPy arrays: a_y front [m/s^2], normal forces [N], mu, pressure [MPa]."""
+    """`StepOutputs` at every saved step: a_y front [m/s^2], normal forces [N], mu, pressure [MPa]."""
     ts, ys = solution.ts, solution.ys
     n = ts.shape[0]
     parts = []
@@ -34,8 +46,8 @@ def step_outputs(solution, case, chunk=200_000):
         tpad = jnp.pad(ts[a:b], (0, chunk - (b - a)), mode="edge")
         ypad = jax.tree.map(lambda y: jnp.pad(y[a:b], [(0, chunk - (b - a))] + [(0, 0)] * (y.ndim - 1), mode="edge"),
                             ys)
-        parts.append({k: np.asarray(v)[: b - a] for k, v in _outputs_batch(tpad, ypad, case).items()})
-    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        parts.append(jax.tree.map(lambda v: np.asarray(v)[: b - a], _outputs_batch(tpad, ypad, case)))
+    return jax.tree.map(lambda *p: np.concatenate(p), *parts)
 
 
 def step_weights(ts):
@@ -98,13 +110,15 @@ def line_at(v, r, at):
 
 
 def summarise(solution, case, speed_half_width_m_s=25.0):
-    """The paper's Table-2 and Section V quantities for a whole-run Solution, SI and named units."""
+    """(summary, outputs) of a whole-run Solution: the paper's Table-2 and Section V quantities, a dict
+    keyed by the names of `PAPER_TARGETS` and the JSON records (SI and named units), and the run's
+    `StepOutputs`."""
     ts, ys = np.asarray(solution.ts), dynamics.numpy(solution.ys)
     out = step_outputs(solution, case)
     w = step_weights(ts)
     vx = ys.body.vx_m_s
     i_vmax = int(np.argmax(vx))
-    fn = out["normal_front_N"]
+    fn = out.normal_front_N
     a = case.loads.sound_speed_m_s
     mach5 = (np.abs(vx - 5 * a) <= speed_half_width_m_s)
     contact = np.abs(fn) > CONTACT_THRESHOLD_N
@@ -119,14 +133,14 @@ def summarise(solution, case, speed_half_width_m_s=25.0):
         max_displacement_m=float(np.max(ys.body.x_m)),
         max_velocity_m_s=float(vx[i_vmax]),
         max_abs_normal_force_front_N=float(np.max(np.abs(fn))),
-        rms_nonzero_pressure_mach5_MPa=rms_nonzero(out["pressure_front_MPa"], w, mach5 & contact),
+        rms_nonzero_pressure_mach5_MPa=rms_nonzero(out.pressure_front_MPa, w, mach5 & contact),
         contact_sign_ratio=float(pos / neg) if neg else float("inf"),
         contact_onsets_positive=pos,
         contact_onsets_negative=neg,
         contact_sign_ratio_above_mach4=float(fast_pos / fast_neg) if fast_neg else float("nan"),
         rms_ay_front_g_at_1700=float(rms1700),
         rms_ay_front_g_at_1700_linear_fit=rms1700_fit,
-        max_abs_ay_front_g=float(np.max(np.abs(out["ay_front_m_s2"])) / G_M_S2),
+        max_abs_ay_front_g=float(np.max(np.abs(out.ay_front_m_s2)) / G_M_S2),
         max_abs_pitch_deg=float(np.degrees(np.max(np.abs(ys.body.theta_rad)))),
         steps=int(ts.size - 1),
     ), out

@@ -79,6 +79,25 @@ class SledState(eqx.Module):
         return SledState(body, self.ay2_integral_m2_s3, shoes)
 
 
+class Outputs(eqx.Module):
+    """What an accelerometer and the contacts see at one (t, state), SI: the front slipper's vertical
+    acceleration [m/s^2], each slipper's normal force (positive up from the rail top) and friction
+    force [N], friction coefficient, contact pressure |F_n| / A [MPa], face height above the rail z
+    [m], worn gap [m] and track position [m]; the thrust, drag [N] and mass [kg] at t."""
+
+    ay_front_m_s2: jax.Array
+    normal_N: jax.Array
+    friction_N: jax.Array
+    mu: jax.Array
+    pressure_MPa: jax.Array
+    z_m: jax.Array
+    gap_m: jax.Array
+    track_x_m: jax.Array
+    thrust_N: jax.Array
+    drag_N: jax.Array
+    mass_kg: jax.Array
+
+
 def make_state(x_m=0.0, vx_m_s=0.0, y_m=0.0, vy_m_s=0.0, theta_rad=0.0, omega_rad_s=0.0, shoes=None,
                ay2_integral_m2_s3=0.0):
     """A SledState of the values given by name (SI), each a float64 array; shoes: None (rigid slippers)
@@ -140,8 +159,8 @@ def slipper_kinematics(state, case):
 
 
 def evaluate(t, state, case):
-    """Derivative of the state (Newton-Euler with time-varying m, J), a SledState of rates, and a dict
-    of outputs, SI units:
+    """Derivative of the state (Newton-Euler with time-varying m, J), a SledState of rates, and the
+    `Outputs` there, SI units:
 
         x' = vx, m vx' = T cos(theta) - D + sum F_t,   y' = vy, m vy' = T sin(theta) + L - m g + sum F_n,
         theta' = omega, J omega' = sum (r_x F_n - r_y F_t) - M_aero,   I' = a_front^2
@@ -190,8 +209,8 @@ def evaluate(t, state, case):
         a_front = a_mass[0] if mt.accelerometer == "slipper" else a_slip[0]
         dshoes = Shoes(dv, a_mass - a_slip)
     dstate = SledState(Body(vx, ax, vy, ay, om, alpha), a_front**2, dshoes)
-    out = dict(ay_front_m_s2=a_front, normal_N=fn, friction_N=ft, mu=mu, pressure_MPa=pressure_MPa,
-               z_m=z, gap_m=gap, track_x_m=xj, thrust_N=thrust, drag_N=drag, mass_kg=m)
+    out = Outputs(ay_front_m_s2=a_front, normal_N=fn, friction_N=ft, mu=mu, pressure_MPa=pressure_MPa,
+                  z_m=z, gap_m=gap, track_x_m=xj, thrust_N=thrust, drag_N=drag, mass_kg=m)
     return dstate, out
 
 
@@ -201,7 +220,7 @@ def vector_field(t, state, case):
 
 
 def outputs(t, state, case):
-    """Outputs at one (t, state): front-slipper a_y [m/s^2], normal forces [N], friction [N], mu, ..."""
+    """The `Outputs` at one (t, state): front-slipper a_y [m/s^2], normal forces [N], friction [N], mu, ..."""
     return evaluate(t, state, case)[1]
 
 

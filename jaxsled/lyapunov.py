@@ -82,7 +82,7 @@ def _check_horizon(where, name, value_s, lo_s, hi_s, why):
 
 def _contact_events(case, y0, t0_s, horizon_s, scheme):
     """Contact onsets and separations over the horizon (every slipper, either face: |F_n| > 1 N changing)."""
-    save = solve.SaveStepsFn(lambda t, y, c: dynamics.outputs(t, y, c)["normal_N"])
+    save = solve.SaveStepsFn(lambda t, y, c: dynamics.outputs(t, y, c).normal_N)
     ts, fn, _, _ = solve.solve(case, y0, t0_s, t0_s + horizon_s, scheme, save, scheme.max_steps(horizon_s))
     on = jnp.where(jnp.isfinite(ts)[:, None], jnp.abs(fn) > 1.0, False)  # 1 N: the smooth law is never 0
     change = on[1:] != on[:-1]

@@ -223,7 +223,7 @@ def window_rms(case, window, track, scheme, max_steps):
 
 def _diagnostic_outputs(t, y, case):
     """(front normal force [N], pitch [rad]) at one step."""
-    return dynamics.outputs(t, y, case)["normal_N"][0], y.body.theta_rad
+    return dynamics.outputs(t, y, case).normal_N[0], y.body.theta_rad
 
 
 class WindowDiagnostics(eqx.Module):

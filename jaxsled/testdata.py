@@ -290,7 +290,7 @@ def synthetic_record(solution, case, rate_hz=1000.0, noise_m=0.5, noise_m_s=0.5,
     idx = np.unique(np.searchsorted(ts, np.arange(ts[0], ts[-1], 1.0 / rate_hz)))
     sub = solve.Solution(solution.ts[idx], dynamics.at(solution.ys, idx), solution.num_steps, solution.scheme)
     ys = dynamics.numpy(sub.ys)
-    ay = analysis.step_outputs(sub, case)["ay_front_m_s2"]
+    ay = analysis.step_outputs(sub, case).ay_front_m_s2
     rng = np.random.default_rng(seed)
     n = idx.size
     return (ts[idx], ys.body.x_m + rng.normal(0, noise_m, n), ys.body.vx_m_s + rng.normal(0, noise_m_s, n),

@@ -46,13 +46,13 @@ def pass_one_inputs(solution, case, speeds_m_s, half_width_m_s=25.0, trend_speed
     ts, ys = np.asarray(solution.ts), dynamics.numpy(solution.ys)
     out = analysis.step_outputs(solution, case) if outputs is None else outputs
     w = analysis.step_weights(ts)
-    contact = np.abs(out["normal_front_N"]) > analysis.CONTACT_THRESHOLD_N
+    contact = np.abs(out.normal_front_N) > analysis.CONTACT_THRESHOLD_N
 
     def stats(centres):
         p_rms, frac = [], []
         for vc in centres:
             win = np.abs(ys.body.vx_m_s - vc) <= half_width_m_s
-            p_rms.append(analysis.rms_nonzero(out["pressure_front_MPa"], w, win & contact))
+            p_rms.append(analysis.rms_nonzero(out.pressure_front_MPa, w, win & contact))
             tw = np.sum(w * win)
             frac.append(float(np.sum(w * win * contact) / tw) if tw > 0 else np.nan)
         return np.array(p_rms), np.array(frac)

@@ -61,7 +61,7 @@ def test_energy_conserved_without_damping_and_friction():
     assert np.max(np.abs(e - e[0])) / scale < 1e-5
     # the run did hit the rail: otherwise this test says nothing
     out = analysis.step_outputs(sol, case)
-    assert np.max(np.abs(out["normal_N"])) > 1e3
+    assert np.max(np.abs(out.normal_N)) > 1e3
 
 
 def test_energy_conserved_with_compliant_slippers():
@@ -76,7 +76,7 @@ def test_energy_conserved_with_compliant_slippers():
     scale = 0.5 * 600.0 * 0.3**2
     assert np.max(np.abs(e - e[0])) / scale < 1e-4
     out = analysis.step_outputs(sol, case)
-    assert np.max(np.abs(out["normal_N"])) > 1e3  # it hit the rail
+    assert np.max(np.abs(out.normal_N)) > 1e3  # it hit the rail
     assert np.max(np.abs(np.asarray(sol.ys.shoes.deflection_m))) > 2e-5  # and the mounts worked
 
 
@@ -130,8 +130,8 @@ def test_front_acceleration_output_matches_state_derivative():
     d, out = dynamics.evaluate(0.0, y0, case)
     rx = case.slippers.xi_m[0]
     a = d.body.vy_m_s + d.body.omega_rad_s * rx - y0.body.omega_rad_s**2 * case.slippers.eta_m[0]
-    assert float(out["ay_front_m_s2"]) == pytest.approx(float(a))
-    assert float(d.ay2_integral_m2_s3) == pytest.approx(float(out["ay_front_m_s2"]) ** 2)
+    assert float(out.ay_front_m_s2) == pytest.approx(float(a))
+    assert float(d.ay2_integral_m2_s3) == pytest.approx(float(out.ay_front_m_s2) ** 2)
 
 
 def test_paper_case_short_run_is_sane(paper_case):
@@ -149,8 +149,8 @@ def test_worn_gap_is_g0_plus_h():
     case = eqx.tree_at(lambda c: c.wear, make_case(gap_m=1.9e-3), WearProfile.from_table(s, h))
     state = dynamics.make_state(37.3, 100.0)
     out = dynamics.outputs(0.0, state, case)
-    xj = np.asarray(out["track_x_m"])
-    assert np.allclose(np.asarray(out["gap_m"]), 1.9e-3 + 1e-6 * (xj + 50.0), rtol=1e-12)
+    xj = np.asarray(out.track_x_m)
+    assert np.allclose(np.asarray(out.gap_m), 1.9e-3 + 1e-6 * (xj + 50.0), rtol=1e-12)
 
 
 def test_batched_whole_runs_do_not_depend_on_their_batch(paper_case):

@@ -40,7 +40,7 @@ def objective(scaled, case, y0, base, adjoint):
 def test_objective_sees_both_faces(setup):
     case, y0, base = setup
     sol = solve.simulate(case, 0.0, T1, y0=y0, scheme=solve.rk4(1e-6))
-    fn = analysis.step_outputs(sol, case)["normal_N"]
+    fn = analysis.step_outputs(sol, case).normal_N
     assert fn.max() > 1e3 and fn.min() < -1e3
 
 

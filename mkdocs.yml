@@ -97,6 +97,7 @@ nav:
       - jaxsled.loads: api/loads.md
       - jaxsled.lyapunov: api/lyapunov.md
       - jaxsled.shadowing: api/shadowing.md
+      - jaxsled.pathkernel: api/pathkernel.md
       - jaxsled.montecarlo: api/montecarlo.md
       - jaxsled.params: api/params.md
       - jaxsled.plots: api/plots.md

@@ -17,7 +17,7 @@ import numpy as np
 from . import dynamics, params, sharding, solve, validate
 from .stats import mean_and_se
 from .loads import G_M_S2
-from .track import check_seeds, synthesize
+from .track import CausalRail, check_seeds, synthesize
 
 
 class Window(eqx.Module):
@@ -86,8 +86,11 @@ class Window(eqx.Module):
         return cls(t0, float(np.interp(t0, ts, vx)), duration_s, settle_s, margin_m)
 
 
-def window_tracks(case, window, seeds, ds_m=0.05, spectra=None, devices=None):
+def window_tracks(case, window, seeds, ds_m=0.05, spectra=None, devices=None, causal=False):
     """One rail segment per seed, long enough for the window, from the case's spectrum.
+
+    causal: synthesise each rail with `track.CausalRail` (white innovations through causal band
+    filters, the same band variances) instead of random phases.
 
     spectra: a sequence of TrackSpectrum (PSD classes, amplitudes) to use instead; the segments are
     then spectrum-major, len(spectra) x len(seeds), each spectrum with the same seeds (the same
@@ -97,6 +100,8 @@ def window_tracks(case, window, seeds, ds_m=0.05, spectra=None, devices=None):
     if not spectra or any(sp is None for sp in spectra):
         raise ValueError("window_tracks: the case has no track spectrum and none was given; pass spectra or tracks")
     seeds = check_seeds(seeds)
+    if causal:
+        spectra = [CausalRail.of(sp, ds_m) for sp in spectra]
     shared = [(case.aero_fluctuation, sp, window_length_m(window), ds_m, -window.margin_m) for sp in spectra]
     parts = [jax.tree.map(lambda a: a[:seeds.size], sharding.per_device(
         _segments, sh, jnp.asarray(seeds, dtype=jnp.uint32), devices, min_share=2)) for sh in shared]
@@ -107,7 +112,8 @@ def window_tracks(case, window, seeds, ds_m=0.05, spectra=None, devices=None):
 def _segments(shared, seeds):
     """The rail segments of a block of seeds, with their aero processes where the case has one."""
     fluctuation, spectrum, length_m, ds_m, x0_m = shared
-    part = synthesize(spectrum, length_m, ds_m, seeds, x0_m=x0_m)
+    part = (spectrum.synthesize(length_m, seeds, x0_m=x0_m) if isinstance(spectrum, CausalRail) else
+            synthesize(spectrum, length_m, ds_m, seeds, x0_m=x0_m))
     return part if fluctuation is None else fluctuation.realise(part, seeds, length_m, ds_m, x0_m)
 
 

@@ -372,3 +372,147 @@ def profile_from_samples(x_m, h_m, ds_m=None, detrend_profile=True, source="prof
     n = int(np.floor((x[-1] - x[0]) / ds)) + 1
     grid = x[0] + ds * np.arange(n)
     return profile_from_heights(np.interp(grid, x, h), ds, x[0])
+
+
+def _series(first, second):
+    """State-space (A, B, C, D) of `second` driven by `first`'s output (SISO, NumPy)."""
+    a1, b1, c1, d1 = first
+    a2, b2, c2, d2 = second
+    n1, n2 = a1.shape[0], a2.shape[0]
+    a = np.block([[a1, np.zeros((n1, n2))], [b2 @ c1, a2]])
+    return a, np.vstack([b1, b2 * d1]), np.hstack([d2 * c1, c2]), d2 * d1
+
+
+def second_order_system(num, om, zeta):
+    """num(s) / (s^2 + 2 zeta om s + om^2) in controllable form; num = (n2, n1, n0) coefficients."""
+    a = np.array([[0.0, 1.0], [-om**2, -2 * zeta * om]])
+    n2, n1, n0 = num
+    c = np.array([[n0 - n2 * om**2, n1 - n2 * 2 * zeta * om]])
+    return a, np.array([[0.0], [1.0]]), c, float(n2)
+
+
+class BandFilter(eqx.Module):
+    """One band of a `CausalRail`: the German family's two-pole filter 1 / ((s + Omega_r)(s + Omega_c)),
+    then fourth-order Butterworth high- and low-pass filters at the band's edges, driven by white noise
+    of intensity `gain` pi A_v Omega_c^2 held over each cell; discretised exactly for the held input:
+    s_{k+1} = phi s_k + gamma w_k, r_k = c s_k, w_k ~ N(0, 1). `cov` is the state's stationary covariance
+    and `chol` its Cholesky factor (a stationary start is chol z, z ~ N(0, I))."""
+
+    phi: np.ndarray
+    gamma: np.ndarray
+    c: np.ndarray
+    cov: np.ndarray
+    chol: np.ndarray
+
+    def response(self, w, s0=None):
+        """Heights [m] (n,) from innovations w (n,), from state s0 (default rest)."""
+        s0 = jnp.zeros(self.phi.shape[0]) if s0 is None else s0
+
+        def one(s, wk):
+            s = jnp.asarray(self.phi) @ s + jnp.asarray(self.gamma) * wk
+            return s, jnp.asarray(self.c) @ s
+        return jax.lax.scan(one, s0, w)[1]
+
+
+BUTTERWORTH4_ZETAS = (math.cos(math.pi / 8), math.cos(3 * math.pi / 8))  # damping ratios of a 4th-order Butterworth
+
+
+def _band_system(family, lo_m, hi_m):
+    """Continuous (A, B, C, D) of one band's cascade for unit-intensity white noise (German level 1)."""
+    german = second_order_system((0.0, 0.0, 1.0), math.sqrt(GERMAN_OMEGA_R * GERMAN_OMEGA_C),
+                           (GERMAN_OMEGA_R + GERMAN_OMEGA_C) / (2 * math.sqrt(GERMAN_OMEGA_R * GERMAN_OMEGA_C)))
+    level = math.sqrt(math.pi * GERMAN_AV[family] * GERMAN_OMEGA_C**2)
+    german = (german[0], german[1] * level, german[2], german[3])
+    om_lo, om_hi = 2 * math.pi / hi_m, 2 * math.pi / lo_m
+    out = german
+    for zeta in BUTTERWORTH4_ZETAS:  # fourth-order Butterworth skirts: two second-order sections each
+        out = _series(_series(out, second_order_system((1.0, 0.0, 0.0), om_lo, zeta)),
+                      second_order_system((0.0, 0.0, om_hi**2), om_hi, zeta))
+    return out
+
+
+def _band_psd(system, omega):
+    """One-sided PSD [m^2/(rad/m)] of a cascade's output for unit-intensity white noise: |H(i Omega)|^2 / pi."""
+    a, b, c, d = system
+    h = np.array([(c @ np.linalg.solve(1j * w * np.eye(a.shape[0]) - a, b))[0, 0] + d for w in np.atleast_1d(omega)])
+    return np.abs(h) ** 2 / np.pi
+
+
+def discretise_held(system, gain, ds_m):
+    """Exact discretisation for an input held over each cell: phi = e^(A ds), gamma = A^-1 (phi - I) B
+    sqrt(gain / ds) (white noise of unit intensity averaged over the cell), and the stationary covariance."""
+    a, b, c, _ = system
+    n = a.shape[0]
+    phi = np.asarray(jax.scipy.linalg.expm(jnp.asarray(a * ds_m)))
+    gamma = (np.linalg.solve(a, phi - np.eye(n)) @ b)[:, 0] * math.sqrt(gain / ds_m)
+    cov = np.linalg.solve(np.eye(n * n) - np.kron(phi, phi), np.outer(gamma, gamma).ravel()).reshape(n, n)
+    cov = 0.5 * (cov + cov.T)
+    return BandFilter(phi, gamma, c[0], cov, np.linalg.cholesky(cov + 1e-12 * np.max(np.diag(cov)) * np.eye(n)))
+
+
+class CausalRail(eqx.Module):
+    """A rail synthesised causally from white innovations, one independent band process per band of a
+    German-family `BandSpectrum`, each band's gain set so that the rail's variance in every band is the
+    spectrum's (the filters' skirts spill into the neighbouring bands; the gains solve for that). The
+    PSD inside a band follows the German shape, rounded at the edges by the Butterworth skirts.
+
+    Unlike `synthesize`'s random phases, a height here depends only on the innovations at and before
+    its cell (a perturbation of the innovations moves the rail only ahead of it): the form a
+    likelihood-ratio (path-kernel) estimator needs. Build with `CausalRail.of(spectrum, ds_m)`."""
+
+    spectrum: BandSpectrum
+    ds_m: float = eqx.field(static=True)
+    bands: tuple = ()
+    gains: np.ndarray = None
+
+    @classmethod
+    def of(cls, spectrum, ds_m=0.05):
+        if not isinstance(spectrum, BandSpectrum) or spectrum.family not in GERMAN_AV:
+            raise ValueError(f"CausalRail: spectrum {spectrum!r}; expected a German-family BandSpectrum (the German "
+                             "PSD is a two-pole filter's; use track.band_equivalent for a TrackSpectrum)")
+        edges = spectrum.edges_m
+        if not ds_m <= edges[0] / 4:
+            raise ValueError(f"CausalRail: ds_m = {ds_m} m does not resolve the shortest band edge {edges[0]} m; "
+                             "expected ds_m <= wavelength / 4")
+        systems = [_band_system(spectrum.family, lo, hi) for lo, hi in zip(edges, edges[1:])]
+        spill = np.empty((len(systems), len(systems)))  # spill[b, b2]: band b's variance inside band b2
+        target = np.empty(len(systems))
+        for j, (lo, hi) in enumerate(zip(edges, edges[1:])):
+            om = np.geomspace(2 * np.pi / hi, 2 * np.pi / lo, 4001)
+            hold = np.sinc(om * ds_m / (2 * np.pi)) ** 2
+            target[j] = float(np.asarray(spectrum.scales)[j]) * np.trapezoid(
+                german_psd(om, spectrum.family) * hold, om)
+            for i, sysm in enumerate(systems):
+                spill[i, j] = np.trapezoid(_band_psd(sysm, om) * hold, om)
+        gains = np.linalg.solve(spill.T, target)
+        if np.any(gains < 0):
+            raise ValueError(f"CausalRail: band scales {np.asarray(spectrum.scales).tolist()} need a negative gain "
+                             f"({gains.tolist()}): the bands' skirts overlap too much for scales this different")
+        bands = tuple(discretise_held(s, g, ds_m) for s, g in zip(systems, gains))
+        return cls(spectrum, ds_m, bands, gains)
+
+    @property
+    def n_noises(self):
+        return len(self.bands)
+
+    def heights(self, w, z):
+        """Heights [m] (n,) from innovations w (B, n) and the start states' standard normals z (B, state)."""
+        out = 0.0
+        for band, wb, zb in zip(self.bands, w, z):
+            s0 = jnp.asarray(band.chol) @ zb
+            out = out + band.response(wb, s0)
+        return out
+
+    def innovations(self, seed, n, stream=0):
+        """The innovations (B, n) and start normals (B, state) of one integer seed (its own random stream)."""
+        key = jax.random.fold_in(jax.random.fold_in(jax.random.key(jnp.uint32(seed)), 7919), stream)
+        kw, kz = jax.random.split(key)
+        return (jax.random.normal(kw, (self.n_noises, n), dtype=jnp.float64),
+                jax.random.normal(kz, (self.n_noises, self.bands[0].phi.shape[0]), dtype=jnp.float64))
+
+    def synthesize(self, length_m, seeds, x0_m=0.0, stream=0):
+        """Profiles [m] for each seed, batched (len(seeds), n) as one TrackProfile on the grid of ds_m."""
+        n = int(math.ceil(length_m / self.ds_m)) + 1
+        seeds = seeds if isinstance(seeds, jax.core.Tracer) else check_seeds(seeds)
+        heights = jax.vmap(lambda s: self.heights(*self.innovations(s, n, stream)))(jnp.asarray(seeds, dtype=jnp.uint32))
+        return profile_from_heights(heights, self.ds_m, x0_m)

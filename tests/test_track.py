@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from jaxsled import track
-from jaxsled.track import TrackSpectrum
+from jaxsled.track import BandSpectrum, CausalRail, TrackSpectrum
 
 
 @pytest.mark.parametrize("family", ["german_low", "fra5"])
@@ -69,3 +69,37 @@ def test_measured_profile_loader(tmp_path):
     assert float(prof.ds_m) == pytest.approx(0.05)
     hd = track.detrend(x, h)
     np.testing.assert_allclose(np.asarray(prof.heights_m), hd, atol=1e-12)
+
+
+def test_causal_rail_has_the_band_variances_of_its_spectrum():
+    """Rails from white innovations through the causal band filters: each band's variance (by FFT of
+    8 rails of 7 km) is the BandSpectrum's (the per-band RMS of random-phase rails) within 5 % (about
+    3 standard errors of the estimate); the gains that set them are positive."""
+    spectrum = BandSpectrum("german_low", (0.4, 2.0, 10.0, 100.0), (0.614, 0.070, 0.0174))
+    rail = CausalRail.of(spectrum, 0.05)
+    h = np.asarray(rail.synthesize(7000.0, np.arange(8)).heights_m)
+    om = 2 * np.pi * np.fft.rfftfreq(h.shape[1], d=0.05)
+    power = (np.abs(np.fft.rfft(h, axis=1)) ** 2).mean(0) * 2 / h.shape[1] ** 2
+    edges = spectrum.edges_m
+    for (lo, hi), target in zip(zip(edges, edges[1:]), spectrum.band_rms_m()):
+        in_band = (om >= 2 * np.pi / hi) & (om < 2 * np.pi / lo)
+        np.testing.assert_allclose(np.sqrt(power[in_band].sum()), target, rtol=0.05)
+    assert np.all(rail.gains > 0)
+
+
+def test_causal_rail_heights_depend_only_on_earlier_innovations():
+    """Moving one innovation moves the rail only from its cell on; the same seed gives the same rail."""
+    rail = CausalRail.of(BandSpectrum("german_low", (0.4, 2.0, 10.0, 100.0), (1.0, 1.0, 1.0)), 0.05)
+    w, z = rail.innovations(3, 2000)
+    base = np.asarray(rail.heights(w, z))
+    moved = np.asarray(rail.heights(w.at[1, 700].add(1.0), z))
+    assert np.all(moved[:700] == base[:700]) and np.all(moved[700:750] != base[700:750])
+    np.testing.assert_array_equal(np.asarray(rail.synthesize(100.0, [3]).heights_m[0]),
+                                  np.asarray(rail.synthesize(100.0, [3]).heights_m[0]))
+
+
+def test_causal_rail_refuses_other_spectra():
+    with pytest.raises(ValueError, match="German-family BandSpectrum"):
+        CausalRail.of(TrackSpectrum("german_low"))
+    with pytest.raises(ValueError, match="does not resolve"):
+        CausalRail.of(BandSpectrum("german_low", (0.1, 2.0), (1.0,)), 0.05)

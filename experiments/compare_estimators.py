@@ -7,7 +7,10 @@ runs at every gap on --tracks other rails (seeds from 1000) and, where --scaling
 many (the SE's scaling); z = (g - g_ref) / sqrt(SE^2 + SE_ref^2), unbiased when every |z| < 2 and
 sum z^2 < chi^2_95; efficiency = per-rail variance x wall per rail over finite differences', for the
 gap alone and for 9 variables (three gaps, stiffnesses and dampings, per slipper) on --nine-tracks
-rails at the case's values. Writes estimators.json (after each part), then estimators.png, to --out.
+rails at the case's values; and NILSS's bias against each window's own reference (--length-tracks
+rails of it, 4 x as many of the reference) for windows of --lengths-s from the default start (flat in
+the length: the unstable contribution shadowing misses; falling as 1 / T: an end effect). Writes
+estimators.json (after each part), then estimators.png, to --out.
 
     python -m experiments.compare_estimators [--case C] [--ref-tracks 16384] [--tracks 1024] [--quick]
 """
@@ -29,13 +32,20 @@ def parse(argv=None):
     p.add_argument("--tracks", type=int, default=None, help="rails per estimate (default 1024)")
     p.add_argument("--scaling-tracks", type=int, default=None, help="rails of the SE-scaling run (default 4096; 0: none)")
     p.add_argument("--nine-tracks", type=int, default=None, help="rails of the 9-variable efficiency (default 128)")
+    p.add_argument("--lengths-s", type=float, nargs="+", default=None,
+                   help="window durations [s] of the bias-by-length part (default 0.1 0.2 0.28; 0: none)")
+    p.add_argument("--length-tracks", type=int, default=None, help="rails per length (default 1024)")
     p.add_argument("--h", type=float, default=0.1, help="reference and FD step in u (default %(default)s = 0.2 mm)")
     p.add_argument("--estimators", nargs="+", default=list(ESTIMATOR_NAMES), choices=ESTIMATOR_NAMES)
+    p.add_argument("--parts", nargs="+", default=["verdict", "lengths"], choices=("verdict", "lengths"),
+                   help="what to run: the verdict (estimators.json, .png), the bias by window length "
+                        "(estimators_by_length.json); default both")
     p.sized_defaults = {"gaps_mm": [1.2, 1.6, 1.9, 2.2, 2.6], "ref_tracks": 16384, "tracks": 1024,
-                        "scaling_tracks": 4096, "nine_tracks": 128}
+                        "scaling_tracks": 4096, "nine_tracks": 128, "lengths_s": [0.1, 0.2, 0.28],
+                        "length_tracks": 1024}
     a = p.parse_args(argv)
     for name, quick in (("gaps_mm", [1.9, 2.5]), ("ref_tracks", 64), ("tracks", 16), ("scaling_tracks", 0),
-                        ("nine_tracks", 8)):
+                        ("nine_tracks", 8), ("lengths_s", [0.03, 0.04]), ("length_tracks", 8)):
         setattr(a, name, _cli.sized(p, a, name, quick))
     _cli.check(p, a)
     for g in a.gaps_mm:
@@ -43,7 +53,12 @@ def parse(argv=None):
             p.error(f"--gaps-mm {g}: expected gaps inside the design bounds 1.0-3.0 mm")
     if len(a.gaps_mm) > 9:
         p.error(f"--gaps-mm: {len(a.gaps_mm)} gaps; expected at most 9 (the chi^2 table)")
-    for name in ("ref_tracks", "tracks", "nine_tracks"):
+    if a.lengths_s == [0]:
+        a.lengths_s = []
+    for d in a.lengths_s:
+        if not 0.03 <= d <= 0.29:
+            p.error(f"--lengths-s {d}: expected 0.03-0.29 s (after the 0.02 s settle, before the run's end at 9.475 s)")
+    for name in ("ref_tracks", "tracks", "nine_tracks", "length_tracks"):
         if getattr(a, name) < 8 or getattr(a, name) % 8:
             p.error(f"--{name.replace('_', '-')} {getattr(a, name)}: expected a multiple of 8, at least 8")
     if a.scaling_tracks and (a.scaling_tracks <= a.tracks or a.scaling_tracks % 8):
@@ -74,13 +89,22 @@ def main(argv=None):
                   "control_variate_shadowing": design.ControlVariate(base=design.Shadowing(), h=a.h)}
     prov = records.provenance(a.case_folder, a.case, seeds=seeds, reference_seeds=ref_seeds)
     nine = design.Space.build([f"{f}[{j}]" for f in ("gap_m", "stiffness", "damping") for j in range(3)], case=case)
-    out = verdict.compare(case, space, {k: estimators[k] for k in a.estimators}, gaps_m, ref_seeds, seeds,
-                          np.arange(1000, 1000 + a.scaling_tracks) if a.scaling_tracks else None, a.h, window,
-                          nine, nine.start(case, gap_m=1.9e-3), np.arange(50_000, 50_000 + a.nine_tracks),
-                          progress=log, on_part=lambda o: records.write_json(a.out / "estimators.json", o, prov))
-    out["quick"] = a.quick
-    records.write_json(a.out / "estimators.json", out, prov)
-    plots.save(plots.estimator_verdict(out), a.out / "estimators.png")
+    out = {}
+    if "verdict" in a.parts:
+        out = verdict.compare(case, space, {k: estimators[k] for k in a.estimators}, gaps_m, ref_seeds, seeds,
+                              np.arange(1000, 1000 + a.scaling_tracks) if a.scaling_tracks else None, a.h, window,
+                              nine, nine.start(case, gap_m=1.9e-3), np.arange(50_000, 50_000 + a.nine_tracks),
+                              progress=log, on_part=lambda o: records.write_json(a.out / "estimators.json", o, prov))
+        out["quick"] = a.quick
+        records.write_json(a.out / "estimators.json", out, prov)
+        plots.save(plots.estimator_verdict(out), a.out / "estimators.png")
+    if "lengths" in a.parts and a.lengths_s:
+        windows = [montecarlo.Window(duration_s=d, settle_s=window.settle_s) for d in a.lengths_s]
+        out["by_length"] = verdict.by_window_length(
+            estimators["shadowing"], case, space, gaps_m[[0, -1]] if a.quick else np.array([1.9e-3, 2.5e-3]),
+            windows, np.arange(1000, 1000 + a.length_tracks), np.arange(100_000, 100_000 + 4 * a.length_tracks),
+            a.h, progress=log)
+        records.write_json(a.out / "estimators_by_length.json", dict(unit="g per unit u", rows=out["by_length"]), prov)
     log(f"wrote {a.out}/ in {time.perf_counter() - t0:.1f} s")
     return out
 

@@ -98,6 +98,27 @@ def trace_cost(estimator, case, space, u, seeds, window=design.Window()):
     return float(np.sum(est.se**2) * np.size(seeds)), wall, est.name
 
 
+def by_window_length(estimator, case, space, gaps_m, windows, seeds, ref_seeds, h=0.1, progress=None):
+    """How an estimator's bias behaves with the window's length: for each window of `windows` (same
+    start, different durations) the estimator on `seeds` and central differences of step h on
+    ref_seeds (that window's own reference) at every gap [m]. A bias flat in the scored length is the
+    part of the response the estimator misses (for shadowing, the unstable contribution); one that
+    falls like 1 / T is an end effect. Returns a JSON-able list, one row per window."""
+    rows = []
+    for w in windows:
+        ref = reference(case, space, gaps_m, ref_seeds, (h,), w)
+        est = run_estimator(estimator, case, space, gaps_m, seeds, w)
+        z = z_scores(est["grad"], est["se"], ref.grad[:, 0], ref.se[:, 0])
+        rows.append(dict(duration_s=w.duration_s, scored_s=w.duration_s - w.settle_s, name=est["name"],
+                         grad=est["grad"], se=est["se"], ref_grad=ref.grad[:, 0].tolist(), ref_se=ref.se[:, 0].tolist(),
+                         bias=(np.asarray(est["grad"]) - ref.grad[:, 0]).tolist(), z=z.tolist(),
+                         per_rail_var=est["per_rail_var"]))
+        if progress is not None:
+            progress(f"{est['name']} on {w.duration_s:g} s windows: bias {np.round(rows[-1]['bias'], 2).tolist()} g/u, "
+                     f"z {np.round(z, 2).tolist()}")
+    return rows
+
+
 def compare(case, space, estimators, gaps_m, ref_seeds, seeds, scaling_seeds, h, window, nine_space, nine_u,
             nine_seeds, progress=None, on_part=None):
     """The whole verdict as a JSON-able dict: the reference (steps h and h/2 on ref_seeds), each

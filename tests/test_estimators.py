@@ -91,3 +91,8 @@ def test_compare_estimators_quick(tmp_path):
         assert row["efficiency_1"] > 0 and row["efficiency_9"] > 0
     assert rows["finite_difference"]["efficiency_1"] == 1.0 and rows["finite_difference"]["efficiency_9"] == 1.0
     assert (tmp_path / "estimators.png").stat().st_size > 10_000
+    by_length = json.loads((tmp_path / "estimators_by_length.json").read_text())["rows"]
+    assert [r["duration_s"] for r in by_length] == [0.03, 0.04]
+    for r in by_length:
+        assert r["name"].startswith("shadowing") and len(r["z"]) == 2 and np.all(np.isfinite(r["z"]))
+        np.testing.assert_allclose(r["bias"], np.subtract(r["grad"], r["ref_grad"]))

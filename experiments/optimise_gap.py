@@ -108,6 +108,9 @@ def main(argv=None):
     from jaxsled import design, executor, gapstudy, montecarlo, plots, records, stats, store
 
     log = _cli.log_fn(a)
+
+    def report(message):  # the library's findings, under this job's name
+        log(f"[optimise_gap] {message}")
     wall0 = time.perf_counter()
     for name in OUTPUTS:  # an earlier run's outputs would look current until this run rewrites them
         (a.out / name).unlink(missing_ok=True)
@@ -131,7 +134,7 @@ def main(argv=None):
     t = time.perf_counter()
     with executor.open_executor(a.cluster) as ex:
         sweep, scheme, n_chunks = gapstudy.sweep(case, gaps_mm, seeds, window, ex, chunk_store, a.chunk_tracks,
-                                                 not a.quiet, log)
+                                                 not a.quiet, report)
         executor_name = repr(ex)
     sweep_wall = time.perf_counter() - t
     for g, m, s in zip(gaps_mm, sweep.mean_g, sweep.se_g):
@@ -141,7 +144,7 @@ def main(argv=None):
 
     # 2. the estimator against the sweep's slopes; 3. the optimiser within its budget
     log(f"[optimise_gap] validating the {a.estimator} estimator at {a.gaps - 2} interior gaps")
-    validation, validation_common = gapstudy.check_estimator(a.estimator, case, gaps_mm, sweep, window, log)
+    validation, validation_common = gapstudy.check_estimator(a.estimator, case, gaps_mm, sweep, window, report)
     plan = gapstudy.optimiser_plan(sweep_windows, a.estimator, len(space.names), a.iterations, a.random_search,
                                    a.seed, seeds)
     u0 = space.start(case, gap_m=a.start_mm * 1e-3)
@@ -166,7 +169,7 @@ def main(argv=None):
         # re-scored on 16x the sweep's tracks, enough that the paired difference resolves the 1 % target (SE ~0.7 %)
         comparison = gapstudy.random_search(case, space, np.array(history[-1]["u"]), a.random_search, plan["seeds"],
                                             window, a.seed, np.arange(a.seed + 10_000, a.seed + 10_000 + 16 * a.tracks),
-                                            opt_windows, log)
+                                            opt_windows, report)
 
     result = dict(
         random_search=comparison, after_wear=worn_at,

@@ -6,6 +6,7 @@ the units in which the paper's Eq. 18 is fitted.
 
 from __future__ import annotations
 
+import abc
 import math
 
 import equinox as eqx
@@ -23,10 +24,11 @@ def _check_nonnegative(where, **values):
 
 
 class AbstractFriction(eqx.Module):
-    """A kinetic friction law mu(P, V)."""
+    """A kinetic friction law mu(P, V) (abstract: a law subclasses it and defines `mu`)."""
 
+    @abc.abstractmethod
     def mu(self, pressure_MPa, speed_m_s):
-        raise NotImplementedError
+        """Kinetic coefficient at contact pressure pressure_MPa [MPa] and sliding speed speed_m_s [m/s]."""
 
 
 class ConstantFriction(AbstractFriction):

@@ -1,6 +1,8 @@
 """The gap-design study behind `experiments.optimise_gap`: a stored sweep over gaps and tracks, the
 gradient estimator checked against the sweep's slopes, the optimiser's track budget and its answer,
 and an optional random search; each a function that returns plain numbers for the job to write.
+Each reports its findings through an optional `report(message)` callback (the job prefixes and prints
+them); the library prints nothing itself.
 
 The sweep's minimum and the optimiser's answer are both statistics of noisy windows: the minimum
 with a bootstrap interval over tracks (`stats.curve_minimum`), the optimiser's answer as the mean
@@ -16,20 +18,25 @@ from . import design, executor, montecarlo, stats, store
 RANDOM_SEARCH_TRACKS = 8  # tracks shared by the optimiser and the random designs it is compared with
 
 
-def sweep(case, gaps_mm, seeds, window, ex, chunk_store, chunk_tracks, progress=True, log=print):
+def _say(report, message):
+    if report is not None:
+        report(message)
+
+
+def sweep(case, gaps_mm, seeds, window, ex, chunk_store, chunk_tracks, progress=True, report=None):
     """RMS [g] at every gap (mm) on the same track seeds, in chunks stored as they finish (resumable).
 
     Returns (MCResult (gaps x seeds), the scheme, the number of chunks)."""
     scheme = montecarlo.default_scheme(case)  # a gap changes no time scale: one step for every design
     chunks = executor.make_chunks(case, {"gap_m": np.asarray(gaps_mm) * 1e-3}, seeds, window, scheme, chunk_tracks,
                                   ex.platform())
-    log(f"[optimise_gap] sweep: {len(gaps_mm)} gaps x {len(seeds)} tracks, window {window.duration_s} s at "
+    _say(report, f"sweep: {len(gaps_mm)} gaps x {len(seeds)} tracks, window {window.duration_s} s at "
         f"{window.vx_m_s} m/s, {len(chunks)} chunks on {ex!r} ({len(chunk_store)} stored in {chunk_store.folder})")
     values = store.run_chunks(ex, chunk_store, chunks, progress=progress, label="sweep")
     return montecarlo.MCResult.of(values, seeds), scheme, len(chunks)
 
 
-def check_estimator(estimator, case, gaps_mm, sweep_result, window, log=print):
+def check_estimator(estimator, case, gaps_mm, sweep_result, window, report=None):
     """The estimator against the sweep's central finite-difference slopes at the interior gaps, on
     independent tracks (the seeds after the sweep's) and on the sweep's own: two validation dicts."""
     _, fd_slope, fd_se = design.sweep_slopes(gaps_mm, sweep_result.values_g)
@@ -39,7 +46,7 @@ def check_estimator(estimator, case, gaps_mm, sweep_result, window, log=print):
         v = design.validate_estimator(estimator, case, gaps_mm[1:-1], fd_slope, fd_se, val_seeds,
                                       montecarlo.window_tracks(case, window, val_seeds), window, note)
         z = np.array(v["difference_in_combined_se"])
-        log(f"[optimise_gap]   {note}: within 1 (2) combined SE at {np.sum(z <= 1)} ({np.sum(z <= 2)})/{z.size} gaps, "
+        _say(report, f"  {note}: within 1 (2) combined SE at {np.sum(z <= 1)} ({np.sum(z <= 2)})/{z.size} gaps, "
             f"within the sum of the SEs at {round(v['agree_sum_se_fraction'] * z.size)}/{z.size}; largest "
             f"{z.max():.2f} SE; {sum(v['fd_significant'])} significant FD slopes, signs "
             f"{'agree' if v['sign_agrees_where_significant'] else 'DISAGREE'}")
@@ -79,7 +86,7 @@ def optimum(history, space):
 
 
 def random_search(case, space, final_u, n_designs, seeds, window, rng_seed, fresh_seeds, optimiser_windows,
-                  log=print):
+                  report=None):
     """The optimiser's final design against the best of n_designs uniform random designs on the same
     tracks, then both re-scored on fresh tracks (the best of N noisy estimates is biased low: the
     winner's curse); a dict of the comparison."""
@@ -93,7 +100,7 @@ def random_search(case, space, final_u, n_designs, seeds, window, rng_seed, fres
                relative_to_random_best=(final_j - float(rs.mean_g[best])) / float(rs.mean_g[best]),
                random_windows=int(n_designs * len(seeds)), optimiser_windows=optimiser_windows,
                cost_ratio=optimiser_windows / (n_designs * len(seeds)))
-    log(f"[optimise_gap]   random best {rs.mean_g[best]:.2f} g, optimiser {final_j:.2f} g "
+    _say(report, f"  random best {rs.mean_g[best]:.2f} g, optimiser {final_j:.2f} g "
         f"({out['relative_to_random_best']:+.1%}) at {out['cost_ratio']:.2f} of the cost")
     fresh = montecarlo.evaluate(case, space.designs(np.vstack([rs_u[best], final_u])), fresh_seeds, window)
     diff = fresh.values_g[1] - fresh.values_g[0]
@@ -102,7 +109,7 @@ def random_search(case, space, final_u, n_designs, seeds, window, rng_seed, fres
                fresh_random_best_se_g=float(fresh.se_g[0]), fresh_optimiser_g=float(fresh.mean_g[1]),
                fresh_optimiser_se_g=float(fresh.se_g[1]), fresh_difference_g=float(d_mean),
                fresh_difference_se_g=float(d_se), fresh_relative=float(d_mean / fresh.mean_g[0]))
-    log(f"[optimise_gap]   on {len(fresh_seeds)} fresh tracks: random best {fresh.mean_g[0]:.2f} +- "
+    _say(report, f"  on {len(fresh_seeds)} fresh tracks: random best {fresh.mean_g[0]:.2f} +- "
         f"{fresh.se_g[0]:.2f} g, optimiser {fresh.mean_g[1]:.2f} +- {fresh.se_g[1]:.2f} g "
         f"({out['fresh_relative']:+.1%} +- {d_se / fresh.mean_g[0]:.1%}, paired)")
     return out

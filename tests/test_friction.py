@@ -63,3 +63,13 @@ def test_fit_refuses_mu_rising_with_pv():
 def test_friction_laws_refuse_bad_values(build, message):
     with pytest.raises(ValueError, match=message):
         build()
+
+
+def test_abstract_friction_cannot_be_instantiated():
+    """A law must define mu: the abstract base refuses to be built (no NotImplementedError at run time)."""
+    import pytest
+
+    from jaxsled.friction import AbstractFriction
+
+    with pytest.raises(TypeError, match="abstract"):
+        AbstractFriction()

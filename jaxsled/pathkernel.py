@@ -70,7 +70,7 @@ class Noises(eqx.Module):
 def _flow(case, y, t, horizon_s, scheme):
     """Reverse-mode differentiable fixed-step flow (`lyapunov.flow` uses forward mode)."""
     _, ys, result, _ = solve.solve(case, y, t, t + horizon_s, scheme, solve.SaveEnd(), scheme.max_steps(horizon_s))
-    return ys[-1], result == diffrax.RESULTS.successful
+    return dynamics.at(ys, -1), result == diffrax.RESULTS.successful
 
 
 def _perturbed(case, noises, starts, dws, ds_m):
@@ -88,26 +88,30 @@ def _perturbed(case, noises, starts, dws, ds_m):
 
 
 def _backward_vectors(case, y, t, lead_s, horizon_s, n_vectors, scheme, key, segment_s=1e-3):
-    """State at t + lead_s and orthonormal tangent columns (scaled slots) at t + lead_s + horizon_s, the
+    """State at t + lead_s and orthonormal tangent columns (the scaled motion) at t + lead_s + horizon_s, the
     leading backward Lyapunov vectors there (Benettin from t, QR every segment_s), and the state then."""
-    keep, scale = jnp.asarray(lyapunov.dynamic_slots(case)), jnp.asarray(_state_scale(case))
+    scale = _state_scale(y)
 
     def one(carry, _):
         yy, tt, q = carry
-        full = jnp.zeros((yy.shape[0], n_vectors)).at[keep].set(q * scale[:, None])
-        y1, w, ok = jax.vmap(lambda c: jax.jvp(lambda z: lyapunov.flow(case, z, tt, segment_s, scheme), (yy,), (c,),
-                                               has_aux=True), in_axes=1, out_axes=(None, 1, None))(full)
-        q, r = jnp.linalg.qr(w[keep] / scale[:, None])
+
+        def col(v):
+            y1, dy, ok = jax.jvp(lambda z: lyapunov.flow(case, z, tt, segment_s, scheme), (yy,),
+                                 (lyapunov.state_tangent(yy, v * scale),), has_aux=True)
+            return y1, lyapunov.motion_vector(dy) / scale, ok
+
+        y1, w, ok = jax.vmap(col, in_axes=1, out_axes=(None, 1, None))(q)
+        q, r = jnp.linalg.qr(w)
         return (y1, tt + segment_s, q * jnp.sign(jnp.diagonal(r))[None, :]), ok
 
-    q0 = jnp.linalg.qr(jax.random.normal(key, (keep.size, n_vectors)))[0]
+    q0 = jnp.linalg.qr(jax.random.normal(key, (scale.size, n_vectors)))[0]
     (ya, ta, q), ok1 = jax.lax.scan(one, (y, t, q0), None, length=int(round(lead_s / segment_s)))
     (_, _, q), ok2 = jax.lax.scan(one, (ya, ta, q), None, length=int(round(horizon_s / segment_s)))
     return ya, ta, q, jnp.all(ok1) & jnp.all(ok2)
 
 
 class Block(eqx.Module):
-    """One block of one rail (traceable): the state ya at ta [s], the unstable vectors qu (scaled slots,
+    """One block of one rail (traceable): the state ya at ta [s], the unstable vectors qu (scaled motion,
     (n_dyn, u)) at ta + H, each design variable's b (k, u), the sensitivity rows of Q_u^T y(ta + H) to each
     noise's innovations (per noise (u, n_cells)), the grid indices where those innovations start (cells no
     slipper has felt at ta), and whether every solve succeeded."""
@@ -139,10 +143,10 @@ def block(case, space, u_point, window, track, key, scheme, noises, start_s, hor
     u_point (tangents per unit u); the unstable vectors from a Benettin run of lead_s [s] before it."""
     c = montecarlo.apply_design(case, space.fields(space.to_si(u_point)))
     c, y0, t0 = montecarlo.window_start(c, window, track)
-    keep, scale = jnp.asarray(lyapunov.dynamic_slots(c)), jnp.asarray(_state_scale(c))
+    scale = _state_scale(y0)
     yb, ok0 = lyapunov.flow(c, y0, t0, window.settle_s + start_s - lead_s, scheme)
     ya, ta, q, ok1 = _backward_vectors(c, yb, t0 + window.settle_s + start_s - lead_s, lead_s, horizon_s,
-                                       keep.size, scheme, key)
+                                       scale.size, scheme, key)
     qu = q[:, :n_unstable]
 
     def along(uu):  # the flow over the block as a function of the design point
@@ -151,13 +155,14 @@ def block(case, space, u_point, window, track, key, scheme, noises, start_s, hor
 
     _, v, _ = jax.vmap(lambda d: jax.jvp(along, (u_point,), (d,), has_aux=True),
                        out_axes=(None, 0, None))(jnp.eye(u_point.shape[0]))
-    b = (v[:, keep] / scale) @ qu  # (k, u): each variable's tangent on the unstable vectors at ta + H
-    xs = (ya[dynamics.X] + jnp.max(c.slippers.xi_m),) + (
-        () if case.aero_fluctuation is None else (ya[dynamics.X] + case.aero_fluctuation.xi_m,))
+    b = (jax.vmap(lyapunov.motion_vector)(v) / scale) @ qu  # (k, u): each variable's tangent on the unstable vectors at ta + H
+    xs = (ya.body.x_m + jnp.max(c.slippers.xi_m),) + (
+        () if case.aero_fluctuation is None else (ya.body.x_m + case.aero_fluctuation.xi_m,))
     starts = tuple(jnp.floor((x - track.x0_m) / ds_m).astype(jnp.int32) + 3 for x in xs)  # cells not yet felt
 
     def end_state(*dws):
-        return _flow(_perturbed(c, noises, starts, dws, ds_m), ya, ta, horizon_s, scheme)[0][keep] / scale
+        y = _flow(_perturbed(c, noises, starts, dws, ds_m), ya, ta, horizon_s, scheme)[0]
+        return lyapunov.motion_vector(y) / scale
 
     _, vjp = jax.vjp(end_state, *(jnp.zeros(n_cells) for _ in range(noises.count)))
     rows = jax.vmap(vjp, in_axes=1)(qu)  # per noise: (u, n_cells)
@@ -172,7 +177,8 @@ def _block_record(case, space, u_point, window, track, key, scheme, noises, star
     c = eqx.tree_at(lambda z: z.track, montecarlo.apply_design(case, space.fields(space.to_si(u_point))), track)
     groups = [tuple(range(len(noises.rail)))] + ([(len(noises.rail),)] if noises.aero is not None else [])
     q_each = jnp.stack([blk.energy(g) for g in groups], axis=-1)
-    y_local = [lyapunov.flow(c, blk.ya, blk.ta, s, scheme)[0][dynamics.AY2] - blk.ya[dynamics.AY2] for s in local_s]
+    y_local = [lyapunov.flow(c, blk.ya, blk.ta, s, scheme)[0].ay2_integral_m2_s3 - blk.ya.ay2_integral_m2_s3
+               for s in local_s]
     return blk.energy(), q_each, jnp.linalg.norm(blk.b, axis=1), jnp.stack(y_local), blk.ok
 
 
@@ -239,7 +245,7 @@ def repayment_bound(case, space, u, seeds, horizon_s=0.02, starts_s=(0.04, 0.08,
         raise ValueError(f"{where}: starts_s = {list(starts_s)} s; expected blocks (and local_s = {list(local_s)} s "
                          f"after their start) inside the scored window (0-{scored:g} s), each at least lead_s - "
                          f"settle_s = {lead_s - window.settle_s:g} s in")
-    n_dyn = lyapunov.dynamic_slots(case).size
+    n_dyn = lyapunov.motion_size(case)
     if isinstance(n_unstable, bool) or not isinstance(n_unstable, (int, np.integer)) or not 1 <= n_unstable < n_dyn:
         raise ValueError(f"{where}: n_unstable = {n_unstable!r}; expected an integer in 1..{n_dyn - 1}")
     u = space.check_point(u, where)

@@ -40,18 +40,18 @@ def test_least_repayment_cancels_the_unstable_tangent():
     blk = eqx.filter_jit(pathkernel.block)(case, space, u, window, track, jax.random.PRNGKey(0), scheme, noises,
                                            0.01, horizon, 3, n_cells, 0.01, DS)
     assert bool(blk.ok) and float(jnp.linalg.norm(blk.b)) > 0
-    front = (float(blk.ya[0]) + float(jnp.max(case.slippers.xi_m)) - float(track.x0_m)) / DS
+    front = (float(blk.ya.body.x_m) + float(jnp.max(case.slippers.xi_m)) - float(track.x0_m)) / DS
     assert int(blk.starts[0]) >= int(np.floor(front)) + 3  # no cell the front slipper's cubic has used is moved
     dws = blk.repayment()
     c0 = eqx.tree_at(lambda z: z.track, case, track)
-    keep, scale = jnp.asarray(lyapunov.dynamic_slots(case)), jnp.asarray(_state_scale(case))
+    scale = _state_scale(blk.ya)
 
     @eqx.filter_jit
     def projected(e, repay):
         cc = montecarlo.apply_design(c0, space.fields(space.to_si(u + e)))
         cc = pathkernel._perturbed(cc, noises, blk.starts, tuple(repay * e * d[0] for d in dws), DS)
         y = lyapunov.flow(cc, blk.ya, blk.ta, horizon, scheme)[0]
-        return blk.qu.T @ (y[keep] / scale)
+        return blk.qu.T @ (lyapunov.motion_vector(y) / scale)
 
     eps = 1e-4
     b = np.asarray(blk.b[0])

@@ -88,7 +88,7 @@ def main(argv=None):
                   "control_variate_truncated": design.ControlVariate(h=a.h),
                   "control_variate_shadowing": design.ControlVariate(base=design.Shadowing(), h=a.h)}
     prov = records.provenance(a.case_folder, a.case, seeds=seeds, reference_seeds=ref_seeds)
-    nine = design.Space.build([f"{f}[{j}]" for f in ("gap_m", "stiffness", "damping") for j in range(3)], case=case)
+    nine = design.Space.per_slipper(case)
     out = {}
     if "verdict" in a.parts:
         out = verdict.compare(case, space, {k: estimators[k] for k in a.estimators}, gaps_m, ref_seeds, seeds,

@@ -51,8 +51,7 @@ def main(argv=None):
     window, starts, local = ((montecarlo.Window(duration_s=0.04, settle_s=0.01), (0.01,), (0.005,)) if a.quick else
                              (montecarlo.Window(), (0.04, 0.08, 0.12), (0.01, 0.02, 0.04)))
     spaces = {"gap": design.Space.build(("gap_m",)),
-              "nine": design.Space.build([f"{f}[{j}]" for f in ("gap_m", "stiffness", "damping") for j in range(3)],
-                                         case=case)}
+              "nine": design.Space.per_slipper(case)}
     out = dict(gap_mm=a.gap_mm, window=dict(t_s=window.t_s, duration_s=window.duration_s, settle_s=window.settle_s),
                unit="g per unit u (the Space's unit box)", runs=[])
     prov = records.provenance(a.case_folder, a.case, seeds=seeds)

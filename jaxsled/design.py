@@ -120,6 +120,12 @@ class Space(eqx.Module):
             lg.append(is_log)
         return cls(names, tuple(lo), tuple(hi), tuple(lg), tuple(base.items()))
 
+    @classmethod
+    def per_slipper(cls, case, fields=("gap_m", "stiffness", "damping"), bounds=None):
+        """A Space of each field per slipper of `case`, field-major ('gap_m[0]', 'gap_m[1]', ...): with the
+        default fields, the 9-variable design of three slippers' gaps, stiffnesses and dampings."""
+        return cls.build([f"{f}[{j}]" for f in fields for j in range(case.slippers.count)], bounds, case)
+
     def to_si(self, u):
         """SI values (..., k) of unit-box points u (..., k)."""
         u = jnp.asarray(u, dtype=jnp.float64)

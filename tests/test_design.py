@@ -136,3 +136,12 @@ def test_estimator_modules_check_their_settings():
     with pytest.raises(ValueError, match="expected an AbstractEstimator or one of"):
         design.estimator_from("finite_differences")
     assert design.estimator_from("truncated") == design.Pathwise(horizon_s=0.005)
+
+
+def test_per_slipper_space_names_each_field_per_slipper():
+    import jaxsled
+
+    case = jaxsled.load_case()
+    nine = design.Space.per_slipper(case)
+    assert nine.names == tuple(f"{f}[{j}]" for f in ("gap_m", "stiffness", "damping") for j in range(3))
+    assert nine == design.Space.build(nine.names, case=case)

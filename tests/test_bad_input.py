@@ -185,6 +185,10 @@ def test_wear_rates_refuse_unit_mistakes_and_shapes():
     ("reproduce_paper", ["--seed", "-1"], "--seed -1: expected an integer seed in 0..2\\*\\*32-1"),
     ("window_vs_full", ["--gaps-mm", "1900"], "--gaps-mm 1900.0: expected a gap in millimetres"),
     ("compare_estimators", ["--quick", "--tracks", "8"], "--quick runs 16 tracks"),
+    ("compare_estimators", ["--lengths-s", "0.5"], "--lengths-s 0.5: expected 0.03-0.29 s"),
+    ("path_kernel_bound", ["--horizons-ms", "2.5"], "--horizons-ms 2.5: expected whole milliseconds"),
+    ("path_kernel_bound", ["--gap-mm", "5"], "--gap-mm 5.0: expected a gap inside the design bounds"),
+    ("path_kernel_bound", ["--quick", "--tracks", "8"], "--quick runs 2 tracks"),
 ])
 def test_command_lines_refuse_bad_flags(job, argv, message, tmp_path, capsys):
     import importlib
